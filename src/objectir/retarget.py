@@ -1,0 +1,388 @@
+"""One-call retargeting: :func:`retarget` and the :class:`Retargeter` module.
+
+Convention:
+    ``ratio`` is target width / source width (height kept); a pair is
+    ``(height_ratio, width_ratio)``. Sizes are ``(h, w)``; boxes ``[x1, y1, x2, y2]``
+    pixels of the input image (see ``docs/conventions.md``).
+
+Pipeline (Object-IR, Section 4.2 of the paper): the input is downsampled to a working
+resolution (about 224 x 224 pixels of area, aspect kept), the mesh motion is found there
+(by the per-image solver or by a pluggable network), the meshes are scaled to full
+resolution, and the original image is warped quad by quad. Reduction uses a deformed
+target mesh on the rigid input mesh; enlargement the inverse deformation (a deformed
+source mesh on the input mapped onto the rigid output mesh).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+
+from ._checks import ShapeError, check_grid, check_size
+from ._convert import from_tensor, to_tensor
+from .mesh import Mesh, repair_folds
+from .solver import SolverConfig, _snap_boundary, solve_mesh
+from .warp import Warper, map_boxes
+
+__all__ = ["Retargeter", "RetargetResult", "retarget", "target_size", "METHODS"]
+
+#: Methods :func:`retarget` accepts.
+METHODS = ("auto", "solver", "scale")
+
+
+@dataclass
+class RetargetResult:
+    """Everything :func:`retarget` computed for one call.
+
+    Attributes:
+        image: the output in the caller's type, dtype and layout.
+        tensor: the output as a ``(B, C, h', w')`` float tensor.
+        source_mesh: mesh on the input image (pixels of the input).
+        target_mesh: mesh on the output image (pixels of the output).
+        boxes: the ``(N, 4)`` boxes used (given or detected), input pixels, one per item.
+        mapped_boxes: the ``(N, 4)`` place of each box in the output, one per item.
+        size: ``(h', w')``.
+        method: the method that ran.
+        info: timings (seconds) and solver details.
+    """
+
+    image: Any
+    tensor: Tensor
+    source_mesh: Mesh
+    target_mesh: Mesh
+    boxes: list[Tensor]
+    mapped_boxes: list[Tensor]
+    size: tuple[int, int]
+    method: str
+    info: dict[str, Any] = field(default_factory=dict)
+
+
+def target_size(
+    in_size: tuple[int, int], ratio: float | Sequence[float] | None = None, size: Any = None
+) -> tuple[int, int]:
+    """The output ``(h', w')`` for ``ratio`` (width, or ``(height, width)``) or an explicit ``size``.
+
+    Example:
+        >>> target_size((683, 1024), 0.5), target_size((683, 1024), (0.5, 1.0)), target_size((10, 10), size=(4, 6))
+        ((683, 512), (342, 1024), (4, 6))
+    """
+    h, w = in_size
+    if (ratio is None) == (size is None):
+        raise ValueError("give exactly one of ratio (e.g. 0.5 or (1.0, 0.5)) and size=(h, w)")
+    if size is not None:
+        return check_size(size, "size")
+    if isinstance(ratio, (int, float)) and not isinstance(ratio, bool):
+        rh, rw = 1.0, float(ratio)
+    elif isinstance(ratio, Sequence) and not isinstance(ratio, str) and len(ratio) == 2:
+        rh, rw = float(ratio[0]), float(ratio[1])
+    else:
+        raise ValueError(f"ratio must be a number (width ratio) or a pair (height_ratio, width_ratio), got {ratio!r}")
+    for name, r in (("height ratio", rh), ("width ratio", rw)):
+        if not math.isfinite(r) or r <= 0:
+            raise ValueError(f"{name} must be a finite number > 0, got {r!r}")
+    h2, w2 = round(h * rh), round(w * rw)
+    if h2 < 1 or w2 < 1:
+        raise ValueError(f"ratio {ratio!r} gives an empty output of size {(h2, w2)} from {in_size}; use a larger ratio")
+    return h2, w2
+
+
+def _as_boxes(boxes: Any, in_size: tuple[int, int], name: str = "boxes") -> Tensor:
+    """Validate user boxes: ``(N, 4)`` finite, ``x2 > x1``, ``y2 > y1``, inside the image."""
+    if isinstance(boxes, Tensor):
+        t = boxes.detach().to(torch.float64).cpu()
+    else:
+        try:
+            t = torch.as_tensor(np.asarray(boxes, dtype=np.float64))
+        except (TypeError, ValueError):
+            raise TypeError(f"{name} must be an (N, 4) array of [x1, y1, x2, y2], got {type(boxes).__name__}") from None
+    if t.numel() == 0:
+        return t.reshape(0, 4)
+    if t.ndim == 1 and t.shape[0] == 4:
+        t = t[None]
+    if t.ndim != 2 or t.shape[1] != 4:
+        raise ShapeError(f"{name} must have shape (N, 4) [x1, y1, x2, y2], got {tuple(t.shape)}")
+    if not bool(torch.isfinite(t).all()):
+        raise ValueError(f"{name} contains NaN or inf")
+    h, w = in_size
+    bad = (t[:, 2] <= t[:, 0]) | (t[:, 3] <= t[:, 1])
+    if bool(bad.any()):
+        k = int(bad.nonzero()[0])
+        raise ValueError(f"{name}[{k}] = {t[k].tolist()} needs x2 > x1 and y2 > y1 ([x1, y1, x2, y2] pixels)")
+    tol = 1e-6 * max(h, w)
+    out = (t[:, 0] < -tol) | (t[:, 1] < -tol) | (t[:, 2] > w + tol) | (t[:, 3] > h + tol)
+    if bool(out.any()):
+        k = int(out.nonzero()[0])
+        raise ValueError(
+            f"{name}[{k}] = {t[k].tolist()} lies outside the {w}x{h} image (x in [0, {w}], y in [0, {h}]); "
+            "clip it to the image"
+        )
+    return t
+
+
+def _work_size(in_size: tuple[int, int], work_area: int) -> tuple[int, int]:
+    h, w = in_size
+    f = min(1.0, math.sqrt(work_area / (h * w)))
+    return max(2, round(h * f)), max(2, round(w * f))
+
+
+def _antialias(image: Tensor, in_size: tuple[int, int], out_size: tuple[int, int]) -> Tensor:
+    """Gaussian prefilter per axis for downscaling (sigma = (1/scale - 1) / 2, as scikit-image)."""
+    from kornia.filters import gaussian_blur2d
+
+    sy = max(0.0, (in_size[0] / out_size[0] - 1) / 2)
+    sx = max(0.0, (in_size[1] / out_size[1] - 1) / 2)
+    if sx < 0.25 and sy < 0.25:
+        return image
+    ky = 2 * math.ceil(3 * sy) + 1 if sy >= 0.25 else 1
+    kx = 2 * math.ceil(3 * sx) + 1 if sx >= 0.25 else 1
+    return gaussian_blur2d(image, (ky, kx), (max(sy, 1e-3), max(sx, 1e-3)), border_type="replicate")
+
+
+class Retargeter(nn.Module):
+    """Content-aware retargeting by Object-IR mesh warping.
+
+    Holds the mesh model (``None``: the per-image solver), the grid, the object source
+    and the :class:`Warper`.
+
+    Model protocol (a pluggable ``nn.Module``): ``model(image, out_size, boxes, valid)``
+    with ``image`` the ``(B, C, h, w)`` input at working resolution (float in [0, 1]),
+    ``out_size = (h', w')`` the output size at working resolution, ``boxes`` ``(B, N, 4)``
+    object boxes in working-input pixels and ``valid`` their ``(B, N)`` mask, returns the
+    mesh motion ``(B, U+1, V+1, 2)`` in output working pixels, relative to the rigid
+    output mesh ``Mesh.rigid(h', w', grid)``: the deformed mesh ``M_f`` of the paper. For a
+    reduction ``M_f`` is the target mesh (source: the rigid input mesh); for an
+    enlargement, as in the paper, ``M_f`` scaled to the input size is the source mesh
+    and the rigid output mesh the target.
+
+    Args:
+        model: the mesh model, or ``None`` for the per-image solver.
+        grid: ``(U, V)`` quads (default 8 x 8).
+        detector: object source when no boxes are given: a registered name, a detector
+            instance or a callable (see :mod:`objectir.detect`), or ``None`` for none.
+        warper: the :class:`Warper` (default bilinear).
+        solver: :class:`SolverConfig` for ``model=None``.
+        work_area: pixel area of the working resolution (default 224 * 224).
+        enlargement: ``"inverse"`` (the paper's inverse deformation) or ``"forward"``.
+        antialias: prefilter the input before a downscaling warp.
+
+    Example:
+        >>> r = Retargeter(detector=None)
+        >>> res = r(torch.rand(1, 3, 60, 80), (60, 40), boxes=[torch.tensor([[10.0, 10.0, 30.0, 40.0]])])
+        >>> res.tensor.shape, res.target_mesh.size
+        (torch.Size([1, 3, 60, 40]), (60, 40))
+    """
+
+    def __init__(
+        self,
+        model: nn.Module | None = None,
+        *,
+        grid: tuple[int, int] | int = (8, 8),
+        detector: Any = "default",
+        warper: Warper | None = None,
+        solver: SolverConfig | None = None,
+        work_area: int = 224 * 224,
+        enlargement: str = "inverse",
+        antialias: bool = True,
+    ) -> None:
+        super().__init__()
+        if model is not None and not isinstance(model, nn.Module):
+            raise TypeError(f"model must be an nn.Module or None, got {type(model).__name__}")
+        if enlargement not in ("inverse", "forward"):
+            raise ValueError(f"enlargement must be 'inverse' or 'forward', got {enlargement!r}")
+        if not isinstance(work_area, int) or work_area < 64:
+            raise ValueError(f"work_area must be an int >= 64 pixels, got {work_area!r}")
+        self.model = model
+        self.grid = check_grid(grid)
+        self.detector = detector
+        self.warper = warper if warper is not None else Warper()
+        self.solver = solver or SolverConfig()
+        self.work_area = work_area
+        self.enlargement = enlargement
+        self.antialias = antialias
+
+    # ------------------------------------------------------------------ objects
+    def find_boxes(self, image: Tensor) -> list[Tensor]:
+        """Boxes from the detector for each item of ``image`` ``(B, C, H, W)`` (none without one)."""
+        if self.detector is None:
+            return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
+        from .detect import detect_boxes
+
+        return [b.to(image) for b in detect_boxes(image, self.detector)]
+
+    # ------------------------------------------------------------------ meshes
+    def plan(
+        self, image: Tensor, size: tuple[int, int], boxes: list[Tensor], *, method: str = "auto"
+    ) -> tuple[Mesh, Mesh, dict[str, Any]]:
+        """Full-resolution ``(source, target)`` meshes for ``image`` ``(B, C, H, W)`` -> ``size``."""
+        b, _, h, w = image.shape
+        h2, w2 = size
+        dev, dt = image.device, image.dtype
+        if method == "scale" or (h2, w2) == (h, w):
+            src = Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt)
+            return src, Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt), {"method": "scale"}
+        hw, ww = _work_size((h, w), self.work_area)
+        h2w, w2w = max(1, round(h2 * hw / h)), max(1, round(w2 * ww / w))
+        small = F.interpolate(image, (hw, ww), mode="bilinear", align_corners=False, antialias=True)
+        fx, fy = ww / w, hw / h
+        work_boxes = [bx.to(dt) * bx.new_tensor([fx, fy, fx, fy]).to(dt) for bx in boxes]
+        info: dict[str, Any] = {"work_size": (hw, ww), "work_out_size": (h2w, w2w)}
+        if self.model is None:
+            srcs, tgts, infos = [], [], []
+            for i in range(b):
+                s, t, inf = solve_mesh(
+                    small[i : i + 1], work_boxes[i], (h2w, w2w), self.grid, self.solver, enlargement=self.enlargement
+                )
+                srcs.append(s.scale_to(h, w))
+                tgts.append(t.scale_to(h2, w2))
+                infos.append(inf)
+            info.update(method="solver", solver=infos)
+            return Mesh.cat(srcs).to(dt), Mesh.cat(tgts).to(dt), info
+        motion = self._run_model(small, (h2w, w2w), work_boxes)
+        rigid_out = Mesh.rigid(h2w, w2w, self.grid, batch=b, device=dev, dtype=dt)
+        m_f = rigid_out.deform(motion.to(dt))
+        if h2 * w2 > h * w and self.enlargement == "inverse":
+            src = Mesh(_snap_boundary(m_f.scale_to(h, w).vertices, (h, w)), (h, w))
+            src, _ = repair_folds(src)
+            info.update(method="net")
+            return src, Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt), info
+        tgt = Mesh(_snap_boundary(m_f.scale_to(h2, w2).vertices, (h2, w2)), (h2, w2))
+        tgt, _ = repair_folds(tgt)
+        info.update(method="net")
+        return Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt), tgt, info
+
+    def _run_model(self, small: Tensor, out_size: tuple[int, int], boxes: list[Tensor]) -> Tensor:
+        assert self.model is not None
+        n = max([bx.shape[0] for bx in boxes] + [0])
+        padded = small.new_zeros(small.shape[0], n, 4)
+        valid = torch.zeros(small.shape[0], n, dtype=torch.bool, device=small.device)
+        for i, bx in enumerate(boxes):
+            padded[i, : bx.shape[0]] = bx
+            valid[i, : bx.shape[0]] = True
+        motion = self.model(small, out_size, padded, valid)
+        u, v = self.grid
+        if not isinstance(motion, Tensor) or tuple(motion.shape) != (small.shape[0], u + 1, v + 1, 2):
+            got = tuple(motion.shape) if isinstance(motion, Tensor) else type(motion).__name__
+            raise ShapeError(f"model must return motion of shape (B, {u + 1}, {v + 1}, 2), got {got}")
+        return motion
+
+    # ------------------------------------------------------------------ forward
+    def forward(
+        self,
+        image: Tensor,
+        size: tuple[int, int],
+        boxes: list[Tensor] | None = None,
+        *,
+        method: str = "auto",
+    ) -> RetargetResult:
+        """Retarget ``image`` ``(B, C, H, W)`` (float in [0, 1]) to ``size = (h', w')``.
+
+        Args:
+            image: input batch.
+            size: output size.
+            boxes: one ``(N_i, 4)`` tensor per item in input pixels, or ``None`` to detect.
+            method: ``"auto"``/``"solver"`` (the model if one is set, else the solver) or
+                ``"scale"`` (plain scaling through the warper).
+
+        Returns:
+            A :class:`RetargetResult` (``image`` is the output tensor itself).
+        """
+        if method not in METHODS:
+            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        size = check_size(size, "size")
+        t0 = time.perf_counter()
+        if boxes is None:
+            boxes = self.find_boxes(image)
+        elif len(boxes) != image.shape[0]:
+            raise ValueError(f"boxes must hold one (N, 4) tensor per image: {image.shape[0]} expected, got {len(boxes)}")
+        boxes = [torch.as_tensor(bx).to(image).reshape(-1, 4) for bx in boxes]
+        t1 = time.perf_counter()
+        src, tgt, info = self.plan(image, size, boxes, method=method)
+        t2 = time.perf_counter()
+        warp_in = _antialias(image, image.shape[-2:], size) if self.antialias else image
+        out = self.warper(warp_in, src, tgt)
+        assert isinstance(out, Tensor)
+        t3 = time.perf_counter()
+        mapped = [map_boxes(bx, src[i], tgt[i]) if bx.shape[0] else bx.clone() for i, bx in enumerate(boxes)]
+        info.update(time_detect=t1 - t0, time_mesh=t2 - t1, time_warp=t3 - t2)
+        return RetargetResult(out, out, src, tgt, boxes, mapped, size, str(info.get("method")), info)
+
+
+def retarget(
+    image: Any,
+    ratio: float | Sequence[float] | None = None,
+    *,
+    size: Any = None,
+    boxes: Any = None,
+    method: str = "auto",
+    grid: tuple[int, int] | int = (8, 8),
+    detector: Any = "default",
+    return_result: bool = False,
+    retargeter: Retargeter | None = None,
+    enlargement: str = "inverse",
+) -> Any:
+    """Retarget an image to a new aspect ratio, keeping its objects' shapes.
+
+    Args:
+        image: numpy ``(H, W)``/``(H, W, C)`` uint8 or float in [0, 1], a PIL image, or a
+            torch ``(C, H, W)``/``(B, C, H, W)`` tensor.
+        ratio: target width / source width (height kept), or ``(height_ratio, width_ratio)``.
+        size: ``(h, w)`` output size in pixels instead of ``ratio``.
+        boxes: ``(N, 4)`` ``[x1, y1, x2, y2]`` input pixel boxes of the objects to protect
+            (for a batch: one per image). ``None``: found by ``detector``. An empty array
+            means "no objects".
+        method: ``"auto"`` (the best available: the per-image solver), ``"solver"``, or
+            ``"scale"`` (plain scaling, for comparison).
+        grid: ``(U, V)`` mesh quads.
+        detector: object source when ``boxes`` is ``None`` (see :mod:`objectir.detect`).
+        return_result: return a :class:`RetargetResult` instead of the image alone.
+        retargeter: a configured :class:`Retargeter` to use (then ``grid``, ``detector``
+            and ``enlargement`` are its own).
+        enlargement: ``"inverse"`` (the paper's) or ``"forward"`` deformation for enlargement.
+
+    Returns:
+        The retargeted image in the input's type, dtype and layout, exactly the requested
+        size; or a :class:`RetargetResult`.
+
+    Raises:
+        ValueError: bad ratio or size, boxes outside the image or with ``x2 <= x1``,
+            an unknown method.
+        TypeError: an unsupported image type.
+
+    Example:
+        >>> import numpy as np
+        >>> img = (np.random.default_rng(0).random((60, 90, 3)) * 255).astype(np.uint8)
+        >>> out = retarget(img, 0.5, boxes=[[10, 10, 40, 50]])
+        >>> out.shape, out.dtype
+        ((60, 45, 3), dtype('uint8'))
+    """
+    if method not in METHODS:
+        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    tensor, spec = to_tensor(image, name="image")
+    h, w = tensor.shape[-2:]
+    out_size = target_size((h, w), ratio, size)
+    if boxes is None:
+        box_list = None
+    elif tensor.shape[0] > 1 and isinstance(boxes, (list, tuple)) and len(boxes) == tensor.shape[0] and all(
+        isinstance(bx, (Tensor, np.ndarray)) or (isinstance(bx, (list, tuple)) and (not bx or np.ndim(bx) == 2))
+        for bx in boxes
+    ):
+        box_list = [_as_boxes(bx, (h, w), f"boxes[{i}]") for i, bx in enumerate(boxes)]
+    else:
+        one = _as_boxes(boxes, (h, w))
+        box_list = [one] * tensor.shape[0]
+    r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
+    with torch.no_grad():
+        res = r(tensor, out_size, box_list, method=method)
+    out_img = from_tensor(res.tensor, spec)
+    if not return_result:
+        return out_img
+    res.image = out_img
+    return res
