@@ -1,0 +1,261 @@
+"""Tests for objectir.retarget: the one-call API and the Retargeter module."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+from torch import nn
+
+import objectir
+from objectir import Mesh, Retargeter, RetargetResult, distortion_error, map_boxes, retarget, scale_retention
+from objectir.retarget import target_size
+from objectir.warp import warp_image
+
+
+def _scene(h: int = 90, w: int = 150) -> tuple[np.ndarray, np.ndarray]:
+    """A synthetic photo: textured background and two discs whose boxes are known."""
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:h, 0:w]
+    img = np.stack([0.4 + 0.1 * np.sin(xx / 7.0), 0.5 + 0.1 * np.cos(yy / 5.0), 0.3 + 0.05 * rng.random((h, w))], -1)
+    boxes = np.array([[20.0, 25.0, 60.0, 65.0], [95.0, 30.0, 125.0, 60.0]])
+    for x1, y1, x2, y2 in boxes:
+        cx, cy, r = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2
+        disc = (xx + 0.5 - cx) ** 2 + (yy + 0.5 - cy) ** 2 <= r**2
+        img[disc] = [0.9, 0.2, 0.1]
+    return (img * 255).astype(np.uint8), boxes
+
+
+class TestTargetSize:
+    @pytest.mark.parametrize(
+        ("ratio", "size", "expected"),
+        [(0.5, None, (100, 100)), ((0.5, 1.0), None, (50, 200)), ((2.0, 0.25), None, (200, 50)), (None, (7, 9), (7, 9))],
+    )
+    def test_values(self, ratio, size, expected) -> None:
+        """A float is a width ratio, a pair is (height, width) ratios, size is explicit pixels."""
+        assert target_size((100, 200), ratio, size) == expected
+
+    @pytest.mark.parametrize("ratio", [0.0, -1.0, float("nan"), float("inf"), (0.5, 0.0), "half", (1, 2, 3)])
+    def test_bad_ratio(self, ratio) -> None:
+        """Non-positive, non-finite or malformed ratios raise ValueError naming ratio."""
+        with pytest.raises(ValueError, match="ratio"):
+            target_size((100, 200), ratio)
+
+    def test_both_or_neither(self) -> None:
+        """Exactly one of ratio and size must be given."""
+        with pytest.raises(ValueError, match="exactly one"):
+            target_size((10, 10), 0.5, (5, 5))
+        with pytest.raises(ValueError, match="exactly one"):
+            target_size((10, 10))
+
+    def test_bad_size(self) -> None:
+        """A size of 0 raises ValueError naming size."""
+        with pytest.raises(ValueError, match="size"):
+            target_size((10, 10), size=(0, 5))
+
+
+class TestRetarget:
+    @pytest.mark.parametrize("ratio", [0.1, 0.5, 0.75, 1.25, 1.75, 4.0, (0.5, 1.0), (1.5, 0.7), (0.6, 0.6)])
+    def test_exact_size(self, ratio) -> None:
+        """Reduction, enlargement, width, height and both axes return exactly the requested size."""
+        img, boxes = _scene()
+        out = retarget(img, ratio, boxes=boxes)
+        h2, w2 = target_size(img.shape[:2], ratio)
+        assert out.shape == (h2, w2, 3) and out.dtype == np.uint8
+
+    @pytest.mark.parametrize("ratio", [0.5, 1.5])
+    def test_objects_keep_shape(self, ratio) -> None:
+        """The discs keep their aspect ratio far better than plain scaling and are not shrunk away."""
+        img, boxes = _scene()
+        res = retarget(img, ratio, boxes=boxes, return_result=True)
+        bi = torch.tensor(boxes, dtype=torch.float32)
+        bo = map_boxes(bi, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32))
+        err = distortion_error(bi, bo)
+        assert err < 0.2 * abs(1 - ratio)
+        s = math.sqrt(res.size[0] * res.size[1] / (img.shape[0] * img.shape[1]))
+        assert scale_retention(bi, bo, s) > 0.6
+
+    def test_disc_stays_round_in_pixels(self) -> None:
+        """Measured on the output pixels, the red disc is still about as wide as it is tall."""
+        img, boxes = _scene()
+        out = retarget(img, 0.5, boxes=boxes)
+        red = (out[..., 0] > 180) & (out[..., 1] < 100)
+        ys, xs = np.nonzero(red[:, : out.shape[1] // 2])
+        w, h = xs.max() - xs.min() + 1, ys.max() - ys.min() + 1
+        assert abs(w / h - 1) < 0.15
+
+    def test_result_fields(self) -> None:
+        """return_result gives meshes in input/output pixels, the boxes and their mapped places."""
+        img, boxes = _scene()
+        res = retarget(img, 0.5, boxes=boxes, return_result=True)
+        assert isinstance(res, RetargetResult)
+        assert res.source_mesh.size == img.shape[:2] and res.target_mesh.size == (90, 75)
+        assert res.boxes[0].shape == (2, 4) and res.mapped_boxes[0].shape == (2, 4)
+        assert res.image.shape == (90, 75, 3) and res.tensor.shape == (1, 3, 90, 75)
+        assert res.method == "solver"
+
+    def test_image_is_the_warp_of_the_meshes(self) -> None:
+        """The returned image is the input warped by the returned meshes (after the antialias prefilter)."""
+        img, boxes = _scene()
+        r = Retargeter(detector=None, antialias=False)
+        res = retarget(img, 0.5, boxes=boxes, return_result=True, retargeter=r)
+        t = torch.from_numpy(img.copy()).permute(2, 0, 1)[None].float() / 255
+        again = warp_image(t, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32))
+        assert float((again - res.tensor).abs().max()) < 1 / 255 + 1e-6
+
+    def test_rectangular_output(self) -> None:
+        """The target mesh covers the whole output: no zero-filled border."""
+        img, boxes = _scene()
+        res = retarget(img, 0.5, boxes=boxes, return_result=True)
+        t = torch.from_numpy(img.copy()).permute(2, 0, 1)[None].float() / 255
+        _, mask = warp_image(t, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32), return_mask=True)
+        assert float(mask.float().mean()) > 0.995
+
+    @pytest.mark.parametrize("kind", ["float_numpy", "gray", "rgba", "pil", "torch_chw", "torch_bchw64"])
+    def test_types_round_trip(self, kind) -> None:
+        """numpy, PIL and torch inputs come back in their own type, dtype and layout."""
+        img, boxes = _scene(40, 60)
+        boxes = boxes * 0.4
+        if kind == "float_numpy":
+            x = img.astype(np.float32) / 255
+        elif kind == "gray":
+            x = img[..., 0]
+        elif kind == "rgba":
+            x = np.concatenate([img, np.full(img.shape[:2] + (1,), 200, np.uint8)], -1)
+        elif kind == "pil":
+            x = Image.fromarray(img)
+        elif kind == "torch_chw":
+            x = torch.from_numpy(img.copy()).permute(2, 0, 1).float() / 255
+        else:
+            x = (torch.from_numpy(img.copy()).permute(2, 0, 1).double() / 255)[None].repeat(2, 1, 1, 1)
+        out = retarget(x, 0.5, boxes=boxes)
+        assert type(out) is type(x)
+        if isinstance(x, np.ndarray):
+            assert out.dtype == x.dtype and out.shape == x.shape[:1] + (30,) + x.shape[2:]
+        elif isinstance(x, Image.Image):
+            assert out.size == (30, 40) and out.mode == x.mode
+        else:
+            assert out.dtype == x.dtype and out.shape[:-1] == x.shape[:-1] and out.shape[-1] == 30
+
+    def test_alpha_warped(self) -> None:
+        """The alpha channel is warped like any other channel."""
+        img, boxes = _scene(40, 60)
+        a = np.zeros(img.shape[:2] + (1,), np.uint8)
+        a[:, :30] = 255
+        out = retarget(np.concatenate([img, a], -1), 0.5, boxes=[])
+        assert out[:, :10, 3].min() == 255 and out[:, -5:, 3].max() == 0
+
+    def test_no_boxes_found_is_fine(self) -> None:
+        """A flat image with no detectable object is retargeted, not refused."""
+        out = retarget(np.full((40, 60, 3), 128, np.uint8), 0.5)
+        assert out.shape == (40, 30, 3) and int(out.min()) == 128 and int(out.max()) == 128
+
+    def test_empty_boxes_is_plain_scaling(self) -> None:
+        """boxes=[] means no objects: the mesh stays rigid (plain scaling)."""
+        img, _ = _scene()
+        res = retarget(img, 0.5, boxes=[], return_result=True)
+        assert res.target_mesh.is_rigid(atol=1e-2)
+
+    def test_batch_with_per_image_boxes(self) -> None:
+        """A (B, C, H, W) batch takes one box array per image."""
+        img, boxes = _scene()
+        t = torch.from_numpy(img.copy()).permute(2, 0, 1).float()[None].repeat(2, 1, 1, 1) / 255
+        res = retarget(t, 0.5, boxes=[boxes, boxes[:1]], return_result=True)
+        assert res.tensor.shape == (2, 3, 90, 75)
+        assert res.boxes[0].shape == (2, 4) and res.boxes[1].shape == (1, 4)
+
+    def test_input_not_modified(self) -> None:
+        """The caller's image and boxes are left untouched."""
+        img, boxes = _scene()
+        img0, boxes0 = img.copy(), boxes.copy()
+        retarget(img, 0.5, boxes=boxes)
+        assert np.array_equal(img, img0) and np.array_equal(boxes, boxes0)
+
+    @pytest.mark.parametrize(
+        ("boxes", "match"),
+        [
+            ([[10, 10, 5, 20]], "x2 > x1"),
+            ([[10, 10, 20, 10]], "y2 > y1"),
+            ([[-5, 0, 10, 10]], "outside"),
+            ([[0, 0, 10, 1000]], "outside"),
+            ([[0, 0, 10]], "shape"),
+            ([[0, 0, float("nan"), 5]], "NaN"),
+        ],
+    )
+    def test_bad_boxes(self, boxes, match) -> None:
+        """Bad boxes raise ValueError with a message saying what is wrong."""
+        img, _ = _scene()
+        with pytest.raises(ValueError, match=match):
+            retarget(img, 0.5, boxes=boxes)
+
+    def test_bad_method(self) -> None:
+        """An unknown method raises ValueError listing the methods."""
+        with pytest.raises(ValueError, match="method"):
+            retarget(np.zeros((10, 10), np.uint8), 0.5, method="magic")
+
+    def test_bad_image(self) -> None:
+        """An unsupported image type raises TypeError."""
+        with pytest.raises(TypeError):
+            retarget("not an image", 0.5)
+
+    def test_scale_method_is_plain_resize(self) -> None:
+        """method='scale' is plain scaling: equal to a bilinear resize away from the border."""
+        img, _ = _scene()
+        r = Retargeter(detector=None, antialias=False)
+        t = torch.from_numpy(img.copy()).permute(2, 0, 1)[None].float() / 255
+        out = retarget(t, 0.5, boxes=[], method="scale", retargeter=r)
+        ref = torch.nn.functional.interpolate(t, (90, 75), mode="bilinear", align_corners=False)
+        assert float((out - ref)[..., 2:-2, 2:-2].abs().max()) < 1e-4
+
+
+class _ShiftModel(nn.Module):
+    """A toy model: moves the interior vertices of the output mesh right by one pixel."""
+
+    def __init__(self) -> None:
+        super().__init__()
+        self.calls: list[tuple] = []
+
+    def forward(self, image, out_size, boxes, valid):
+        self.calls.append((tuple(image.shape), tuple(out_size), tuple(boxes.shape), tuple(valid.shape)))
+        m = torch.zeros(image.shape[0], 9, 9, 2, dtype=image.dtype)
+        m[:, 1:-1, 1:-1, 0] = 1.0
+        return m
+
+
+class TestRetargeterModel:
+    def test_model_protocol(self) -> None:
+        """A plugged model gets the working image, output size, padded boxes and mask; its motion is used."""
+        img, boxes = _scene()
+        model = _ShiftModel()
+        r = Retargeter(model, detector=None)
+        res = retarget(img, 0.5, boxes=boxes, retargeter=r, return_result=True)
+        (ishape, osize, bshape, vshape) = model.calls[0]
+        assert ishape[0] == 1 and ishape[1] == 3 and bshape == (1, 2, 4) and vshape == (1, 2)
+        assert res.source_mesh.is_rigid()
+        assert float(res.target_mesh.motion()[0, 4, 4, 0]) > 0
+
+    def test_model_bad_output(self) -> None:
+        """A model returning the wrong shape raises ShapeError naming the expected shape."""
+
+        class Bad(nn.Module):
+            def forward(self, image, out_size, boxes, valid):
+                return torch.zeros(1, 3, 3, 2)
+
+        with pytest.raises(objectir.ShapeError, match="motion"):
+            retarget(_scene()[0], 0.5, boxes=[], retargeter=Retargeter(Bad(), detector=None))
+
+    def test_not_a_module(self) -> None:
+        """model must be an nn.Module."""
+        with pytest.raises(TypeError, match="model"):
+            Retargeter(lambda *a: None)  # type: ignore[arg-type]
+
+    def test_enlargement_inverse_with_model(self) -> None:
+        """For enlargement the model's mesh, scaled to the input, becomes the source mesh."""
+        img, boxes = _scene()
+        r = Retargeter(_ShiftModel(), detector=None)
+        res = retarget(img, 1.5, boxes=boxes, retargeter=r, return_result=True)
+        assert res.target_mesh.is_rigid() and not res.source_mesh.is_rigid()
+        assert res.source_mesh.size == img.shape[:2]
