@@ -172,6 +172,9 @@ class Retargeter(nn.Module):
         work_area: pixel area of the working resolution (default 224 * 224).
         enlargement: ``"inverse"`` (the paper's inverse deformation) or ``"forward"``.
         antialias: prefilter the input before a downscaling warp.
+        solver_threads: torch threads while solving at working resolution (its tensors
+            are tiny and run fastest, and most steadily, on one thread); the previous
+            setting is restored afterwards. ``None`` leaves torch's setting alone.
 
     Example:
         >>> r = Retargeter(detector=None)
@@ -191,6 +194,7 @@ class Retargeter(nn.Module):
         work_area: int = 224 * 224,
         enlargement: str = "inverse",
         antialias: bool = True,
+        solver_threads: int | None = 1,
     ) -> None:
         super().__init__()
         if model is not None and not isinstance(model, nn.Module):
@@ -207,6 +211,7 @@ class Retargeter(nn.Module):
         self.work_area = work_area
         self.enlargement = enlargement
         self.antialias = antialias
+        self.solver_threads = solver_threads
 
     # ------------------------------------------------------------------ objects
     def find_boxes(self, image: Tensor) -> list[Tensor]:
@@ -236,13 +241,19 @@ class Retargeter(nn.Module):
         info: dict[str, Any] = {"work_size": (hw, ww), "work_out_size": (h2w, w2w)}
         if self.model is None:
             srcs, tgts, infos = [], [], []
-            for i in range(b):
-                s, t, inf = solve_mesh(
-                    small[i : i + 1], work_boxes[i], (h2w, w2w), self.grid, self.solver, enlargement=self.enlargement
-                )
-                srcs.append(s.scale_to(h, w))
-                tgts.append(t.scale_to(h2, w2))
-                infos.append(inf)
+            threads = torch.get_num_threads()
+            if self.solver_threads:
+                torch.set_num_threads(self.solver_threads)
+            try:
+                for i in range(b):
+                    s, t, inf = solve_mesh(
+                        small[i : i + 1], work_boxes[i], (h2w, w2w), self.grid, self.solver, enlargement=self.enlargement
+                    )
+                    srcs.append(s.scale_to(h, w))
+                    tgts.append(t.scale_to(h2, w2))
+                    infos.append(inf)
+            finally:
+                torch.set_num_threads(threads)
             info.update(method="solver", solver=infos)
             return Mesh.cat(srcs).to(dt), Mesh.cat(tgts).to(dt), info
         motion = self._run_model(small, (h2w, w2w), work_boxes)
