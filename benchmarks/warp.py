@@ -5,7 +5,11 @@ with an 8 x 8 mesh. Timed, forward only under ``torch.no_grad()``, median of ``-
 runs after ``--warmup`` runs, all in one process so the floor is measured under the same
 load as the rest:
 
-- ``floor``: one ``F.grid_sample`` of the image onto a 683 x 512 grid (any warp must pay it);
+- ``floor: F.grid_sample``: one ``F.grid_sample`` of the image onto a plain 0.5x resize grid;
+- ``floor ... own grid``: one ``F.grid_sample`` producing the same output as the warp (its own
+  final sampling grid, precomputed). A deformed grid samples the input with less locality than a
+  plain resize (about 2-3x slower here), so the targets (deformed warp <= 10x, fast path <= 5x)
+  are checked against this floor; both ratios are printed;
 - ``warp (deformed target)``: rigid source on the input, deformed target (reduction);
 - ``warp (fast path)``: rigid 683 x 512 target, deformed 683 x 1024 source (enlargement
   form, where each output pixel's quad follows from its position);
@@ -34,7 +38,7 @@ import torch
 import torch.nn.functional as F
 
 from objectir.mesh import Mesh
-from objectir.warp import assign_pixels, warp_image
+from objectir.warp import _sampling_grid, assign_pixels, warp_image
 
 H, W, W_OUT, GRID = 683, 1024, 512, (8, 8)
 TARGETS = {"warp (deformed target)": 10.0, "warp (fast path)": 5.0}
@@ -94,9 +98,19 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
     theta = torch.tensor([[[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]]])
     grid = F.affine_grid(theta, [1, 3, H, W_OUT], align_corners=False)
 
+    # "one F.grid_sample producing the same output": the warp's own final sampling grid,
+    # precomputed, so the ratio is the warp's overhead over the sampling it must do
+    grid_red = _sampling_grid(rigid_in, target)[0]
+    grid_fast = _sampling_grid(source, rigid_out)[0]
     cases: dict[str, Callable[[], object]] = {
         "floor: F.grid_sample": lambda: F.grid_sample(
             image, grid, mode="bilinear", padding_mode="border", align_corners=False
+        ),
+        "floor: F.grid_sample on the reduction warp's own grid": lambda: F.grid_sample(
+            image, grid_red, mode="bilinear", padding_mode="border", align_corners=False
+        ),
+        "floor: F.grid_sample on the fast path's own grid": lambda: F.grid_sample(
+            image, grid_fast, mode="bilinear", padding_mode="border", align_corners=False
         ),
         "warp (deformed target)": lambda: warp_image(image, rigid_in, target),
         "warp (fast path)": lambda: warp_image(image, source, rigid_out),
@@ -117,15 +131,20 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         + (f"; machine: {args.machine}" if args.machine else "")
     )
     print()
-    print("| case | time (ms) | ratio to floor | target |")
-    print("|---|---:|---:|---|")
+    own = {
+        "warp (deformed target)": results["floor: F.grid_sample on the reduction warp's own grid"],
+        "warp (fast path)": results["floor: F.grid_sample on the fast path's own grid"],
+    }
+    print("| case | time (ms) | / resize floor | / same-output floor | target (same-output floor) |")
+    print("|---|---:|---:|---:|---|")
     for name, ms in results.items():
         target_txt = (
-            f"<= {TARGETS[name]:g}x: {'met' if ms / floor <= TARGETS[name] else 'MISSED'}"
+            f"<= {TARGETS[name]:g}x: {'met' if ms / own[name] <= TARGETS[name] else 'MISSED'}"
             if name in TARGETS
             else ""
         )
-        print(f"| {name} | {ms:.2f} | {ms / floor:.2f}x | {target_txt} |")
+        same = f"{ms / own[name]:.2f}x" if name in own else ""
+        print(f"| {name} | {ms:.2f} | {ms / floor:.2f}x | {same} | {target_txt} |")
 
     record: dict[str, object] = {
         "size_in": [H, W],
@@ -141,6 +160,7 @@ def main(argv: list[str] | None = None) -> dict[str, object]:
         "warmup": args.warmup,
         "ms": results,
         "ratio_to_floor": {k: v / floor for k, v in results.items()},
+        "ratio_to_same_output_floor": {k: results[k] / v for k, v in own.items()},
         "targets": TARGETS,
     }
     if args.json is not None:

@@ -238,12 +238,20 @@ def _assign_strips(mesh: Mesh) -> Tensor | None:
     yh = yh.view(b, u + 1, w).transpose(1, 2).contiguous()
     if not (bool((xv.diff(dim=-1) > 0).all()) and bool((yh.diff(dim=-1) > 0).all())):
         return None
-    col = torch.searchsorted(xv.view(b * h, v + 1), xs.expand(b * h, -1).contiguous(), right=True) - 1
-    row = torch.searchsorted(yh.view(b * w, u + 1), ys.expand(b * w, -1).contiguous(), right=True) - 1
-    col = col.view(b, h, w)
-    row = row.view(b, w, h).transpose(1, 2)
+    # a pixel's column = number of vertical lines at or left of its centre, minus one: each line
+    # starts counting at the first pixel column whose centre is at or right of it
+    # (c + 0.5 >= x  <=>  c >= ceil(x - 0.5)), so a scatter and a running sum count them all
+    col = _count_from(torch.ceil(xv - 0.5).clamp_(0, w).long(), w)  # (B, h, w)
+    row = _count_from(torch.ceil(yh - 0.5).clamp_(0, h).long(), h).transpose(1, 2)  # (B, h, w)
     ok = (col >= 0) & (col < v) & (row >= 0) & (row < u)
     return torch.where(ok, row * v + col, -1)
+
+
+def _count_from(starts: Tensor, n: int) -> Tensor:
+    """``out[..., i] = #{k: starts[..., k] <= i} - 1`` for ``i < n``, as long."""
+    cnt = torch.zeros(starts.shape[:-1] + (n + 1,), dtype=torch.int32, device=starts.device)
+    cnt.scatter_add_(-1, starts, torch.ones_like(starts, dtype=torch.int32))
+    return cnt.cumsum(-1, dtype=torch.int32)[..., :n].long() - 1
 
 
 def _assign_raster(mesh: Mesh) -> Tensor:
@@ -341,26 +349,8 @@ def warp_image(
     source, target, b = _broadcast(source, target, image.shape[0])
     source, target = source.to(image.dtype), target.to(image.dtype)
     h2, w2 = target.size
-    h, w = source.size
-    u, v = target.grid
     dev, dt = image.device, image.dtype
-
-    src_H_tgt = quad_homographies(target, source).reshape(b, u * v, 9).to(dt).transpose(1, 2)  # (B, 9, K)
-    ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
-    xs = torch.arange(w2, device=dev, dtype=dt) + 0.5
-    if target.is_rigid():
-        # fast path: the quad of each output pixel follows from its row and column
-        row, _ = _rigid_index(xs[:1].expand(h2), ys, target)
-        _, col = _rigid_index(xs, ys[:1].expand(w2), target)
-        hmat = src_H_tgt.reshape(b, 9, u, v)[:, :, row[:, None], col[None, :]]  # (B, 9, h2, w2)
-        mask = None
-    else:
-        idx = assign_pixels(target)  # (B, h2, w2)
-        mask = idx >= 0
-        flat = idx.clamp(min=0).view(b, 1, h2 * w2).expand(-1, 9, -1)
-        hmat = torch.gather(src_H_tgt, 2, flat).view(b, 9, h2, w2)
-    px, py = _apply_h(hmat, xs.view(1, 1, w2), ys.view(1, h2, 1), dim=1)
-    grid = torch.stack([px * (2.0 / w) - 1.0, py * (2.0 / h) - 1.0], dim=-1)
+    grid, mask = _sampling_grid(source, target)
     out = F.grid_sample(image, grid, mode=mode, padding_mode=padding_mode, align_corners=False)
     if mask is not None:
         out = out * mask.unsqueeze(1).to(dt)
@@ -368,6 +358,64 @@ def warp_image(
         m = mask if mask is not None else torch.ones(b, h2, w2, dtype=torch.bool, device=dev)
         return out, m.unsqueeze(1)
     return out
+
+
+def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
+    """The ``F.grid_sample`` grid ``(B, h', w', 2)`` of the warp and its validity mask
+    (``None`` for a rigid target, which covers every pixel)."""
+    (h, w), (u, v), b = source.size, target.grid, target.batch_size
+    dt = target.dtype
+    # src_H_tgt per quad, with the source's pixel -> grid_sample normalisation folded in
+    norm = torch.tensor([[2.0 / w, 0.0, -1.0], [0.0, 2.0 / h, -1.0], [0.0, 0.0, 1.0]], device=target.device, dtype=dt)
+    hq = (norm @ quad_homographies(target, source).to(dt)).reshape(b, u, v, 9)
+    if target.is_rigid():
+        return _grid_rigid_target(hq, target), None
+    idx = assign_pixels(target)  # (B, h2, w2)
+    return _grid_per_pixel(hq.reshape(b * u * v, 9), idx, target.size), idx >= 0
+
+
+def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
+    """Sampling grid for a rigid target: each quad row is a contiguous band of output rows,
+    so the band's homographies are gathered once per column (``w'`` entries, not ``h' w'``)
+    and broadcast down the band.
+
+    ``hq``: ``(B, U, V, 9)`` normalised ``src_H_tgt``. Returns ``(B, h', w', 2)``.
+    """
+    b, u, v, _ = hq.shape
+    h2, w2 = target.size
+    dev, dt = hq.device, hq.dtype
+    ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
+    xs = torch.arange(w2, device=dev, dtype=dt) + 0.5
+    row, col = _rigid_index(xs[:1].expand(h2), ys, target)[0], _rigid_index(xs, ys[:1].expand(w2), target)[1]
+    bounds = torch.searchsorted(row, torch.arange(u + 1, device=dev)).tolist()
+    per_col = hq[:, :, col]  # (B, U, w', 9)
+    x = xs.view(1, 1, w2)
+    grid = torch.empty(b, h2, w2, 2, device=dev, dtype=dt)
+    for i in range(u):
+        r0, r1 = bounds[i], bounds[i + 1]
+        if r1 <= r0:
+            continue
+        e = per_col[:, i, None].unbind(-1)  # 9 x (B, 1, w')
+        y = ys[r0:r1].view(1, -1, 1)
+        den = torch.addcmul(e[6] * x + e[8], e[7], y)
+        grid[:, r0:r1, :, 0] = torch.addcmul(e[0] * x + e[2], e[1], y) / den
+        grid[:, r0:r1, :, 1] = torch.addcmul(e[3] * x + e[5], e[4], y) / den
+    return grid
+
+
+def _grid_per_pixel(table: Tensor, idx: Tensor, size: tuple[int, int]) -> Tensor:
+    """Sampling grid from per-pixel quad indices ``idx (B, h', w')`` into ``table (B*K, 9)``."""
+    b = idx.shape[0]
+    h2, w2 = size
+    k = table.shape[0] // b
+    offset = (torch.arange(b, device=idx.device) * k).view(b, 1, 1)
+    e = F.embedding(idx.clamp(min=0) + offset, table).unbind(-1)  # 9 x (B, h', w')
+    x = torch.arange(w2, device=table.device, dtype=table.dtype).view(1, 1, w2) + 0.5
+    y = torch.arange(h2, device=table.device, dtype=table.dtype).view(1, h2, 1) + 0.5
+    den = torch.addcmul(torch.addcmul(e[8], e[6], x), e[7], y)
+    gx = torch.addcmul(torch.addcmul(e[2], e[0], x), e[1], y)
+    gy = torch.addcmul(torch.addcmul(e[5], e[3], x), e[4], y)
+    return torch.stack([gx, gy], -1) / den.unsqueeze(-1)
 
 
 def _points_batch(points: Tensor, name: str) -> tuple[Tensor, bool]:
