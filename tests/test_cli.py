@@ -112,3 +112,17 @@ class TestLoadBoxes:
         p.write_text(json.dumps([[1, 2, 3]]))
         with pytest.raises(ValueError, match="--boxes"):
             load_boxes_file(p)
+
+
+class TestImportanceOption:
+    def test_importance_image(self, photo: Path, tmp_path: Path) -> None:
+        """--importance takes a grayscale image and 'saliency'."""
+        mask = tmp_path / "mask.png"
+        m = np.zeros((40, 60), np.uint8)
+        m[10:30, 10:30] = 255
+        Image.fromarray(m).save(mask)
+        for imp in (str(mask), "saliency"):
+            out = tmp_path / f"out_{Path(imp).stem}.png"
+            code = main(["retarget", str(photo), "-o", str(out), "--ratio", "0.5", "--detector", "none",
+                         "--importance", imp, "-q"])
+            assert code == 0 and Image.open(out).size == (30, 40)

@@ -530,11 +530,11 @@ class TestCheckValid:
             m.deform(motion).check_valid("target")
 
     def test_non_finite(self):
-        """A NaN vertex raises ValueError naming the vertices."""
+        """A NaN vertex is refused when the Mesh is built, naming the vertices."""
         v = Mesh.rigid(8, 8, grid=2).vertices.clone()
         v[0, 1, 1, 0] = float("nan")
-        with pytest.raises(ValueError, match=r"mesh\.vertices contains NaN or inf"):
-            Mesh(v, (8, 8)).check_valid()
+        with pytest.raises(ValueError, match=r"vertices contains NaN or inf"):
+            Mesh(v, (8, 8))
 
 
 class TestRepairFolds:

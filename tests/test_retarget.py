@@ -259,3 +259,32 @@ class TestRetargeterModel:
         res = retarget(img, 1.5, boxes=boxes, retargeter=r, return_result=True)
         assert res.target_mesh.is_rigid() and not res.source_mesh.is_rigid()
         assert res.source_mesh.size == img.shape[:2]
+
+
+class TestImportance:
+    def test_map_protects_region(self) -> None:
+        """An importance map over a disc keeps it round without any box."""
+        img, boxes = _scene()
+        imp = np.zeros(img.shape[:2], np.float32)
+        x1, y1, x2, y2 = boxes[0].astype(int)
+        imp[y1:y2, x1:x2] = 1.0
+        res = retarget(img, 0.5, boxes=[], importance=imp, return_result=True)
+        bi = torch.tensor(boxes[:1], dtype=torch.float32)
+        bo = map_boxes(bi, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32))
+        assert distortion_error(bi, bo) < 0.15
+        plain = retarget(img, 0.5, boxes=[], return_result=True)
+        bp = map_boxes(bi, plain.source_mesh.to(torch.float32), plain.target_mesh.to(torch.float32))
+        assert distortion_error(bi, bo) < 0.5 * distortion_error(bi, bp)
+
+    def test_saliency(self) -> None:
+        """importance='saliency' runs the built-in saliency map and returns the right size."""
+        img, _ = _scene()
+        assert retarget(img, 0.5, boxes=[], importance="saliency").shape == (90, 75, 3)
+
+    @pytest.mark.parametrize(
+        ("imp", "match"), [(np.ones((5, 5)), "shape"), (np.full((90, 150), 2.0), r"\[0, 1\]"), ("edges", "saliency")]
+    )
+    def test_bad(self, imp, match) -> None:
+        """A map of the wrong size, out of [0, 1], or an unknown name raises ValueError."""
+        with pytest.raises(ValueError, match=match):
+            retarget(_scene()[0], 0.5, boxes=[], importance=imp)

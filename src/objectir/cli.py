@@ -90,7 +90,7 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
     from PIL import Image
 
     from .retarget import Retargeter, retarget
-    from .viz import draw_boxes, draw_mesh, save_image
+    from .viz import draw_boxes, draw_mesh
 
     src = Path(args.input)
     out = Path(args.output)
@@ -145,14 +145,32 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             boxes = boxes_map.get(f.name)
         elif boxes_map is not None:
             boxes = boxes_map
+        importance: Any = None
+        if args.importance == "saliency":
+            importance = "saliency"
+        elif args.importance:
+            with Image.open(args.importance) as im:
+                m = np.asarray(im.convert("L").resize((img.shape[1], img.shape[0]), Image.BILINEAR))
+            importance = m.astype(np.float32) / 255
         try:
-            res = retarget(img, ratio, size=args.size, boxes=boxes, method=args.method, retargeter=r, return_result=True)
+            res = retarget(
+                img,
+                ratio,
+                size=args.size,
+                boxes=boxes,
+                method=args.method,
+                retargeter=r,
+                return_result=True,
+                importance=importance,
+            )
         except (ValueError, TypeError) as err:
             print(f"objectir retarget: {f}: {err}", file=sys.stderr)
             return 2
         o.parent.mkdir(parents=True, exist_ok=True)
         Image.fromarray(res.image).save(o)
         if mesh_out is not None:
+            import torch
+
             from ._convert import to_tensor
 
             t = to_tensor(img[..., :3], name="image")[0][0]
@@ -166,7 +184,8 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             from .viz import side_by_side
 
             target = mesh_out / f.name if src.is_dir() else mesh_out
-            save_image(side_by_side([vis, vis_out]), target)
+            fig = (side_by_side([vis, vis_out]).clamp(0, 1) * 255).round().to(torch.uint8)
+            Image.fromarray(fig.permute(1, 2, 0).numpy()).save(target)
         if not args.quiet and len(pairs) == 1:
             n = res.boxes[0].shape[0]
             print(
@@ -201,6 +220,11 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--grid", type=_parse_grid, default=(8, 8), help="mesh quads UxV (default 8x8)")
     r.add_argument("--detector", default="default", help="object detector name, or 'none'")
     r.add_argument("--enlargement", default="inverse", choices=("inverse", "forward"))
+    r.add_argument(
+        "--importance",
+        metavar="saliency|PATH",
+        help="soft importance to protect besides boxes: 'saliency' or a grayscale image (white = important)",
+    )
     r.add_argument("--show-mesh", metavar="PATH", help="also save the input and output with meshes and boxes")
     r.add_argument("--force", action="store_true", help="overwrite existing output files")
     r.add_argument("-q", "--quiet", action="store_true")

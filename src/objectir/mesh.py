@@ -61,6 +61,7 @@ class Mesh:
             )
         if not v.is_floating_point():
             raise TypeError(f"vertices must be a floating tensor, got {v.dtype}; use vertices.float()")
+        check_finite(v.detach(), "vertices")
         object.__setattr__(self, "size", check_size(self.size, "size"))
 
     # ------------------------------------------------------------------ constructors

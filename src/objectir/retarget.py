@@ -127,6 +127,33 @@ def _as_boxes(boxes: Any, in_size: tuple[int, int], name: str = "boxes") -> Tens
     return t
 
 
+def _as_importance(importance: Any, image: Tensor) -> Tensor | None:
+    """``None``, ``"saliency"`` or a map ``(H, W)``/``(1, H, W)``/``(B, 1, H, W)`` in [0, 1] -> ``(B, 1, H, W)``."""
+    if importance is None:
+        return None
+    b, _, h, w = image.shape
+    if isinstance(importance, str):
+        if importance != "saliency":
+            raise ValueError(f"importance must be a map or 'saliency', got {importance!r}")
+        from .detect import importance_map
+
+        return importance_map(image).to(image)
+    t = torch.as_tensor(np.asarray(importance) if not isinstance(importance, Tensor) else importance)
+    t = t.to(device=image.device, dtype=image.dtype)
+    if t.ndim == 2:
+        t = t[None, None]
+    elif t.ndim == 3:
+        t = t[None]
+    if t.ndim != 4 or t.shape[1] != 1 or tuple(t.shape[-2:]) != (h, w) or t.shape[0] not in (1, b):
+        raise ShapeError(
+            f"importance must have shape (H, W), (1, H, W) or (B, 1, H, W) matching the image {(h, w)}, "
+            f"got {tuple(t.shape)}"
+        )
+    if not bool(torch.isfinite(t).all()) or float(t.min()) < 0 or float(t.max()) > 1:
+        raise ValueError("importance must hold finite values in [0, 1]; rescale it, e.g. m / m.max()")
+    return t.expand(b, -1, -1, -1)
+
+
 def _work_size(in_size: tuple[int, int], work_area: int) -> tuple[int, int]:
     h, w = in_size
     f = min(1.0, math.sqrt(work_area / (h * w)))
@@ -224,9 +251,18 @@ class Retargeter(nn.Module):
 
     # ------------------------------------------------------------------ meshes
     def plan(
-        self, image: Tensor, size: tuple[int, int], boxes: list[Tensor], *, method: str = "auto"
+        self,
+        image: Tensor,
+        size: tuple[int, int],
+        boxes: list[Tensor],
+        *,
+        method: str = "auto",
+        importance: Tensor | None = None,
     ) -> tuple[Mesh, Mesh, dict[str, Any]]:
-        """Full-resolution ``(source, target)`` meshes for ``image`` ``(B, C, H, W)`` -> ``size``."""
+        """Full-resolution ``(source, target)`` meshes for ``image`` ``(B, C, H, W)`` -> ``size``.
+
+        ``importance``: optional ``(B, 1, H, W)`` soft importance in [0, 1] (solver only).
+        """
         b, _, h, w = image.shape
         h2, w2 = size
         dev, dt = image.device, image.dtype
@@ -239,6 +275,9 @@ class Retargeter(nn.Module):
         fx, fy = ww / w, hw / h
         work_boxes = [bx.to(dt) * bx.new_tensor([fx, fy, fx, fy]).to(dt) for bx in boxes]
         info: dict[str, Any] = {"work_size": (hw, ww), "work_out_size": (h2w, w2w)}
+        imp_small = None
+        if importance is not None:
+            imp_small = F.interpolate(importance.to(dt), (hw, ww), mode="bilinear", align_corners=False, antialias=True)
         if self.model is None:
             srcs, tgts, infos = [], [], []
             threads = torch.get_num_threads()
@@ -247,7 +286,13 @@ class Retargeter(nn.Module):
             try:
                 for i in range(b):
                     s, t, inf = solve_mesh(
-                        small[i : i + 1], work_boxes[i], (h2w, w2w), self.grid, self.solver, enlargement=self.enlargement
+                        small[i : i + 1],
+                        work_boxes[i],
+                        (h2w, w2w),
+                        self.grid,
+                        self.solver,
+                        enlargement=self.enlargement,
+                        importance=None if imp_small is None else imp_small[i : i + 1],
                     )
                     srcs.append(s.scale_to(h, w))
                     tgts.append(t.scale_to(h2, w2))
@@ -292,6 +337,7 @@ class Retargeter(nn.Module):
         boxes: list[Tensor] | None = None,
         *,
         method: str = "auto",
+        importance: Tensor | str | None = None,
     ) -> RetargetResult:
         """Retarget ``image`` ``(B, C, H, W)`` (float in [0, 1]) to ``size = (h', w')``.
 
@@ -301,6 +347,9 @@ class Retargeter(nn.Module):
             boxes: one ``(N_i, 4)`` tensor per item in input pixels, or ``None`` to detect.
             method: ``"auto"``/``"solver"`` (the model if one is set, else the solver) or
                 ``"scale"`` (plain scaling through the warper).
+            importance: optional soft importance ``(B, 1, H, W)`` in [0, 1] that the solver
+                protects like boxes (weighted by the map), or ``"saliency"`` for the default
+                detector's saliency map (:func:`objectir.detect.importance_map`).
 
         Returns:
             A :class:`RetargetResult` (``image`` is the output tensor itself).
@@ -315,7 +364,8 @@ class Retargeter(nn.Module):
             raise ValueError(f"boxes must hold one (N, 4) tensor per image: {image.shape[0]} expected, got {len(boxes)}")
         boxes = [torch.as_tensor(bx).to(image).reshape(-1, 4) for bx in boxes]
         t1 = time.perf_counter()
-        src, tgt, info = self.plan(image, size, boxes, method=method)
+        imp = _as_importance(importance, image)
+        src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
         t2 = time.perf_counter()
         warp_in = _antialias(image, image.shape[-2:], size) if self.antialias else image
         out = self.warper(warp_in, src, tgt)
@@ -338,6 +388,7 @@ def retarget(
     return_result: bool = False,
     retargeter: Retargeter | None = None,
     enlargement: str = "inverse",
+    importance: Any = None,
 ) -> Any:
     """Retarget an image to a new aspect ratio, keeping its objects' shapes.
 
@@ -357,6 +408,9 @@ def retarget(
         retargeter: a configured :class:`Retargeter` to use (then ``grid``, ``detector``
             and ``enlargement`` are its own).
         enlargement: ``"inverse"`` (the paper's) or ``"forward"`` deformation for enlargement.
+        importance: optional soft importance map ``(H, W)`` (or ``(B, 1, H, W)``) in [0, 1] of
+            what to protect besides the boxes, or ``"saliency"`` for the built-in saliency map.
+            The solver weighs mesh edges by it (as one more object with its own scale).
 
     Returns:
         The retargeted image in the input's type, dtype and layout, exactly the requested
@@ -391,7 +445,7 @@ def retarget(
         box_list = [one] * tensor.shape[0]
     r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
     with torch.no_grad():
-        res = r(tensor, out_size, box_list, method=method)
+        res = r(tensor, out_size, box_list, method=method, importance=importance)
     out_img = from_tensor(res.tensor, spec)
     if not return_result:
         return out_img

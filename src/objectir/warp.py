@@ -121,8 +121,9 @@ def _rigid_index(x: Tensor, y: Tensor, mesh: Mesh) -> tuple[Tensor, Tensor]:
 def locate_points(points: Tensor, mesh: Mesh) -> Tensor:
     """Index ``i * V + j`` of the quad of ``mesh`` containing each point, ``-1`` if none.
 
-    For a rigid mesh the index follows from the position (points on or just outside
-    the image border are clamped to the border quads); otherwise every quad is tested.
+    For a rigid mesh the index follows from the position (points on the image border
+    belong to the border quads, points outside the image get ``-1``); otherwise every
+    quad is tested.
 
     Args:
         points: ``(B, N, 2)`` ``(x, y)`` pixels.
@@ -138,7 +139,10 @@ def locate_points(points: Tensor, mesh: Mesh) -> Tensor:
     x, y = points[..., 0].detach(), points[..., 1].detach()
     if mesh.is_rigid():
         row, col = _rigid_index(x, y, mesh)
-        return row * v + col
+        h, w = mesh.size
+        tol = 1e-4 * max(h, w)  # points on the border (box edges at x = w) belong to it
+        inside = (x >= -tol) & (x <= w + tol) & (y >= -tol) & (y <= h + tol)
+        return torch.where(inside, row * v + col, -1)
     quads = mesh.quads().detach().reshape(b, 1, u * v, 4, 2)
     inside = _inside_quads(x[..., None], y[..., None], quads)  # (B, N, K)
     k = torch.arange(u * v, device=points.device)
