@@ -90,10 +90,11 @@ def main() -> None:
         "floor_resize_ms": fmed * 1e3,
         "ratio_to_floor": med / fmed,
     }
-    print(f"| threads | retarget median | mesh (solver) | warp | refine steps | floor (resize) | / floor |")
+    print("| threads | retarget median | mesh (solver) | warp | refine steps | floor (resize) | / floor |")
     print("|---|---|---|---|---|---|---|")
     print(
-        f"| {row['threads']} | {med * 1e3:.0f} ms | {row['mesh_s'] * 1e3:.0f} ms | {row['warp_s'] * 1e3:.0f} ms "
+        f"| {row['threads']} | {med * 1e3:.0f} ms | {row['mesh_s'] * 1e3:.0f} ms "
+        f"| {row['warp_s'] * 1e3:.0f} ms "
         f"| {row['refine_steps']:.0f} | {fmed * 1e3:.1f} ms | {med / fmed:.0f}x |"
     )
     print(f"target: <= 1 s median ({'met' if med <= 1.0 else 'NOT met'})")

@@ -25,15 +25,22 @@ class TestRetargetCommand:
     def test_ratio(self, photo: Path, tmp_path: Path) -> None:
         """--ratio 0.5 writes an image of half the width."""
         out = tmp_path / "out.png"
-        assert main(["retarget", str(photo), "-o", str(out), "--ratio", "0.5", "--detector", "none", "-q"]) == 0
+        assert (
+            main(["retarget", str(photo), "-o", str(out), "--ratio", "0.5", "--detector", "none", "-q"]) == 0
+        )
         assert Image.open(out).size == (30, 40)
 
     def test_height_ratio_and_size(self, photo: Path, tmp_path: Path) -> None:
         """--height-ratio changes the height; --size gives exact pixels."""
         a, b = tmp_path / "a.png", tmp_path / "b.png"
-        assert main(["retarget", str(photo), "-o", str(a), "--height-ratio", "0.5", "--detector", "none", "-q"]) == 0
+        assert (
+            main(["retarget", str(photo), "-o", str(a), "--height-ratio", "0.5", "--detector", "none", "-q"])
+            == 0
+        )
         assert Image.open(a).size == (60, 20)
-        assert main(["retarget", str(photo), "-o", str(b), "--size", "30x45", "--detector", "none", "-q"]) == 0
+        assert (
+            main(["retarget", str(photo), "-o", str(b), "--size", "30x45", "--detector", "none", "-q"]) == 0
+        )
         assert Image.open(b).size == (45, 30)
 
     def test_refuses_overwrite(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -52,8 +59,21 @@ class TestRetargetCommand:
         boxes = tmp_path / "boxes.json"
         boxes.write_text(json.dumps([[10, 10, 30, 30]]))
         out, mesh = tmp_path / "out.png", tmp_path / "mesh.png"
-        code = main(["retarget", str(photo), "-o", str(out), "--ratio", "0.5", "--boxes", str(boxes),
-                     "--show-mesh", str(mesh), "-q"])
+        code = main(
+            [
+                "retarget",
+                str(photo),
+                "-o",
+                str(out),
+                "--ratio",
+                "0.5",
+                "--boxes",
+                str(boxes),
+                "--show-mesh",
+                str(mesh),
+                "-q",
+            ]
+        )
         assert code == 0 and out.exists()
         w, h = Image.open(mesh).size
         assert h == 40 and w > 60 + 30
@@ -72,14 +92,19 @@ class TestRetargetCommand:
 
     def test_bad_input(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """A missing input file exits 2 with a message naming it."""
-        assert main(["retarget", str(tmp_path / "nope.png"), "-o", str(tmp_path / "o.png"), "--ratio", "0.5"]) == 2
+        assert (
+            main(["retarget", str(tmp_path / "nope.png"), "-o", str(tmp_path / "o.png"), "--ratio", "0.5"])
+            == 2
+        )
         assert "does not exist" in capsys.readouterr().err
 
     def test_bad_boxes_message(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """Boxes outside the image exit 2 with the validation message."""
         boxes = tmp_path / "boxes.json"
         boxes.write_text(json.dumps([[10, 10, 300, 30]]))
-        code = main(["retarget", str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5", "--boxes", str(boxes)])
+        code = main(
+            ["retarget", str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5", "--boxes", str(boxes)]
+        )
         assert code == 2 and "outside" in capsys.readouterr().err
 
     def test_no_ratio(self, photo: Path, tmp_path: Path) -> None:
@@ -123,6 +148,19 @@ class TestImportanceOption:
         Image.fromarray(m).save(mask)
         for imp in (str(mask), "saliency"):
             out = tmp_path / f"out_{Path(imp).stem}.png"
-            code = main(["retarget", str(photo), "-o", str(out), "--ratio", "0.5", "--detector", "none",
-                         "--importance", imp, "-q"])
+            code = main(
+                [
+                    "retarget",
+                    str(photo),
+                    "-o",
+                    str(out),
+                    "--ratio",
+                    "0.5",
+                    "--detector",
+                    "none",
+                    "--importance",
+                    imp,
+                    "-q",
+                ]
+            )
             assert code == 0 and Image.open(out).size == (30, 40)

@@ -11,7 +11,7 @@ from PIL import Image
 from torch import nn
 
 import objectir
-from objectir import Mesh, Retargeter, RetargetResult, distortion_error, map_boxes, retarget, scale_retention
+from objectir import Retargeter, RetargetResult, distortion_error, map_boxes, retarget, scale_retention
 from objectir.retarget import target_size
 from objectir.warp import warp_image
 
@@ -20,7 +20,9 @@ def _scene(h: int = 90, w: int = 150) -> tuple[np.ndarray, np.ndarray]:
     """A synthetic photo: textured background and two discs whose boxes are known."""
     rng = np.random.default_rng(0)
     yy, xx = np.mgrid[0:h, 0:w]
-    img = np.stack([0.4 + 0.1 * np.sin(xx / 7.0), 0.5 + 0.1 * np.cos(yy / 5.0), 0.3 + 0.05 * rng.random((h, w))], -1)
+    img = np.stack(
+        [0.4 + 0.1 * np.sin(xx / 7.0), 0.5 + 0.1 * np.cos(yy / 5.0), 0.3 + 0.05 * rng.random((h, w))], -1
+    )
     boxes = np.array([[20.0, 25.0, 60.0, 65.0], [95.0, 30.0, 125.0, 60.0]])
     for x1, y1, x2, y2 in boxes:
         cx, cy, r = (x1 + x2) / 2, (y1 + y2) / 2, (x2 - x1) / 2
@@ -32,7 +34,12 @@ def _scene(h: int = 90, w: int = 150) -> tuple[np.ndarray, np.ndarray]:
 class TestTargetSize:
     @pytest.mark.parametrize(
         ("ratio", "size", "expected"),
-        [(0.5, None, (100, 100)), ((0.5, 1.0), None, (50, 200)), ((2.0, 0.25), None, (200, 50)), (None, (7, 9), (7, 9))],
+        [
+            (0.5, None, (100, 100)),
+            ((0.5, 1.0), None, (50, 200)),
+            ((2.0, 0.25), None, (200, 50)),
+            (None, (7, 9), (7, 9)),
+        ],
     )
     def test_values(self, ratio, size, expected) -> None:
         """A float is a width ratio, a pair is (height, width) ratios, size is explicit pixels."""
@@ -111,7 +118,9 @@ class TestRetarget:
         img, boxes = _scene()
         res = retarget(img, 0.5, boxes=boxes, return_result=True)
         t = torch.from_numpy(img.copy()).permute(2, 0, 1)[None].float() / 255
-        _, mask = warp_image(t, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32), return_mask=True)
+        _, mask = warp_image(
+            t, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32), return_mask=True
+        )
         assert float(mask.float().mean()) > 0.995
 
     @pytest.mark.parametrize("kind", ["float_numpy", "gray", "rgba", "pil", "torch_chw", "torch_bchw64"])
@@ -124,7 +133,7 @@ class TestRetarget:
         elif kind == "gray":
             x = img[..., 0]
         elif kind == "rgba":
-            x = np.concatenate([img, np.full(img.shape[:2] + (1,), 200, np.uint8)], -1)
+            x = np.concatenate([img, np.full((*img.shape[:2], 1), 200, np.uint8)], -1)
         elif kind == "pil":
             x = Image.fromarray(img)
         elif kind == "torch_chw":
@@ -134,7 +143,7 @@ class TestRetarget:
         out = retarget(x, 0.5, boxes=boxes)
         assert type(out) is type(x)
         if isinstance(x, np.ndarray):
-            assert out.dtype == x.dtype and out.shape == x.shape[:1] + (30,) + x.shape[2:]
+            assert out.dtype == x.dtype and out.shape == (*x.shape[:1], 30, *x.shape[2:])
         elif isinstance(x, Image.Image):
             assert out.size == (30, 40) and out.mode == x.mode
         else:
@@ -142,8 +151,8 @@ class TestRetarget:
 
     def test_alpha_warped(self) -> None:
         """The alpha channel is warped like any other channel."""
-        img, boxes = _scene(40, 60)
-        a = np.zeros(img.shape[:2] + (1,), np.uint8)
+        img, _boxes = _scene(40, 60)
+        a = np.zeros((*img.shape[:2], 1), np.uint8)
         a[:, :30] = 255
         out = retarget(np.concatenate([img, a], -1), 0.5, boxes=[])
         assert out[:, :10, 3].min() == 255 and out[:, -5:, 3].max() == 0
@@ -233,7 +242,7 @@ class TestRetargeterModel:
         r = Retargeter(model, detector=None)
         res = retarget(img, 0.5, boxes=boxes, retargeter=r, return_result=True)
         (ishape, osize, bshape, vshape) = model.calls[0]
-        assert ishape[0] == 1 and ishape[1] == 3 and bshape == (1, 2, 4) and vshape == (1, 2)
+        assert ishape == (1, 3, 90, 150) and osize == (90, 75) and bshape == (1, 2, 4) and vshape == (1, 2)
         assert res.source_mesh.is_rigid()
         assert float(res.target_mesh.motion()[0, 4, 4, 0]) > 0
 
@@ -282,7 +291,8 @@ class TestImportance:
         assert retarget(img, 0.5, boxes=[], importance="saliency").shape == (90, 75, 3)
 
     @pytest.mark.parametrize(
-        ("imp", "match"), [(np.ones((5, 5)), "shape"), (np.full((90, 150), 2.0), r"\[0, 1\]"), ("edges", "saliency")]
+        ("imp", "match"),
+        [(np.ones((5, 5)), "shape"), (np.full((90, 150), 2.0), r"\[0, 1\]"), ("edges", "saliency")],
     )
     def test_bad(self, imp, match) -> None:
         """A map of the wrong size, out of [0, 1], or an unknown name raises ValueError."""

@@ -16,12 +16,12 @@ from torch import Tensor
 
 __all__ = [
     "ShapeError",
-    "check_tensor",
-    "check_shape",
     "check_finite",
-    "check_size",
     "check_grid",
     "check_positive",
+    "check_shape",
+    "check_size",
+    "check_tensor",
 ]
 
 
@@ -32,7 +32,9 @@ class ShapeError(ValueError):
 def check_tensor(x: Any, name: str) -> Tensor:
     """Raise ``TypeError`` unless ``x`` is a ``torch.Tensor``; return it."""
     if not isinstance(x, Tensor):
-        raise TypeError(f"{name} must be a torch.Tensor, got {type(x).__name__}; convert it with torch.as_tensor({name})")
+        raise TypeError(
+            f"{name} must be a torch.Tensor, got {type(x).__name__}; convert it with torch.as_tensor({name})"
+        )
     return x
 
 

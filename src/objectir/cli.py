@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-__all__ = ["main", "load_boxes_file", "IMAGE_SUFFIXES"]
+__all__ = ["IMAGE_SUFFIXES", "load_boxes_file", "main"]
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
@@ -103,7 +103,10 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             print(f"objectir retarget: no images ({', '.join(IMAGE_SUFFIXES)}) in {src}", file=sys.stderr)
             return 2
         if out.exists() and not out.is_dir():
-            print(f"objectir retarget: input is a folder, so -o must be a folder; {out} is a file", file=sys.stderr)
+            print(
+                f"objectir retarget: input is a folder, so -o must be a folder; {out} is a file",
+                file=sys.stderr,
+            )
             return 2
         pairs = [(f, out / f.name) for f in files]
     else:
@@ -150,7 +153,7 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             importance = "saliency"
         elif args.importance:
             with Image.open(args.importance) as im:
-                m = np.asarray(im.convert("L").resize((img.shape[1], img.shape[0]), Image.BILINEAR))
+                m = np.asarray(im.convert("L").resize((img.shape[1], img.shape[0]), Image.Resampling.BILINEAR))
             importance = m.astype(np.float32) / 255
         try:
             res = retarget(

@@ -17,9 +17,9 @@ from typing import Any
 import torch
 from torch import Tensor
 
-from ._checks import ShapeError, check_finite, check_grid, check_shape, check_size, check_tensor
+from ._checks import ShapeError, check_finite, check_grid, check_size, check_tensor
 
-__all__ = ["Mesh", "signed_quad_areas", "repair_folds"]
+__all__ = ["Mesh", "repair_folds", "signed_quad_areas"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -177,7 +177,9 @@ class Mesh:
 
     def motion(self) -> Tensor:
         """Displacement of the vertices from the rigid mesh of the same size and grid."""
-        return self.vertices - Mesh.rigid(*self.size, self.grid, device=self.device, dtype=self.dtype).vertices
+        return (
+            self.vertices - Mesh.rigid(*self.size, self.grid, device=self.device, dtype=self.dtype).vertices
+        )
 
     def scale_to(self, height: int, width: int) -> Mesh:
         """The same mesh on an image of another size: x scaled by ``width / w``, y by ``height / h``.

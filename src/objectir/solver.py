@@ -35,7 +35,7 @@ from torch import Tensor
 from .mesh import Mesh, repair_folds, signed_quad_areas
 from .warp import map_boxes, warp_image
 
-__all__ = ["SolverConfig", "solve_mesh", "least_squares_mesh", "edge_coverage", "invert_mesh"]
+__all__ = ["SolverConfig", "edge_coverage", "invert_mesh", "least_squares_mesh", "solve_mesh"]
 
 
 @dataclass(frozen=True)
@@ -157,8 +157,8 @@ def least_squares_mesh(
     dev = cov_u.device
     f64 = torch.float64
     if cov_u.shape[-1] == 0:  # no objects: one dummy column of zeros
-        cov_u = cov_u.new_zeros(cov_u.shape[:-1] + (1,))
-        cov_v = cov_v.new_zeros(cov_v.shape[:-1] + (1,))
+        cov_u = cov_u.new_zeros((*cov_u.shape[:-1], 1))
+        cov_v = cov_v.new_zeros((*cov_v.shape[:-1], 1))
     k = cov_u.shape[-1]
     r, c = u + 1, v + 1
     n = r * c
@@ -254,7 +254,9 @@ def _snap_boundary(vertices: Tensor, size: tuple[int, int]) -> Tensor:
     return v
 
 
-def _ls_energy(free: Mesh, cov_u: Tensor, cov_v: Tensor, sigma: Tensor, ref: Mesh, cfg: SolverConfig) -> Tensor:
+def _ls_energy(
+    free: Mesh, cov_u: Tensor, cov_v: Tensor, sigma: Tensor, ref: Mesh, cfg: SolverConfig
+) -> Tensor:
     """The stage-1 least-squares energy of ``free`` with the object scales ``sigma`` fixed,
     in squared pixels per edge (the refinement's regulariser)."""
     (h, w), (u, v) = free.size, free.grid
@@ -274,7 +276,11 @@ def _ls_energy(free: Mesh, cov_u: Tensor, cov_v: Tensor, sigma: Tensor, ref: Mes
     bv, sv = target(cov_v)
     e = (bu * (he[..., 0] - su * eu).square()).sum() + (bv * (ve[..., 1] - sv * ev).square()).sum()
     e = e + cfg.background * ((he[..., 0] - w / v).square().sum() + (ve[..., 1] - h / u).square().sum())
-    e = e + ((bu + cfg.straightness) * he[..., 1].square()).sum() + ((bv + cfg.straightness) * ve[..., 0].square()).sum()
+    e = (
+        e
+        + ((bu + cfg.straightness) * he[..., 1].square()).sum()
+        + ((bv + cfg.straightness) * ve[..., 0].square()).sum()
+    )
     return e / (he[..., 0].numel() + ve[..., 0].numel())
 
 
@@ -317,7 +323,8 @@ def solve_mesh(
     *,
     importance: Tensor | None = None,
     enlargement: str = "inverse",
-) -> tuple[Mesh, Mesh, dict[str, float]]:
+    init: Mesh | None = None,
+) -> tuple[Mesh, Mesh, dict[str, object]]:
     """Solve the source and target meshes of one image at its own (working) resolution.
 
     Args:
@@ -330,6 +337,10 @@ def solve_mesh(
         enlargement: when the output is larger (area) than the input: ``"inverse"`` (the
             paper's inverse deformation: a deformed source mesh mapped onto the rigid
             output mesh) or ``"forward"`` (a deformed target mesh, as for reduction).
+        init: optional batch-1 starting mesh of the refinement on ``out_size`` (the free
+            mesh: the deformed target mesh of the forward warp, also for an inverse
+            enlargement), e.g. a network's prediction; ``None`` starts from the least-squares
+            mesh. Stage 1 still runs (its object scales and energy regularise stage 2).
 
     Returns:
         ``(source, target, info)``: meshes on ``(h, w)`` and ``out_size``. ``info`` holds
@@ -360,6 +371,19 @@ def solve_mesh(
     free, sigma = least_squares_mesh(cov_u, cov_v, (h2, w2), w / v, h / u, s, cfg)
     free = Mesh(_snap_boundary(free.vertices, (h2, w2)), (h2, w2))
     free, _ = repair_folds(free, min_area=cfg.min_area)
+    if init is not None:
+        if (
+            not isinstance(init, Mesh)
+            or init.size != (h2, w2)
+            or init.grid != tuple(grid)
+            or init.batch_size != 1
+        ):
+            raise ValueError(
+                f"init must be a batch-1 Mesh of size {(h2, w2)} and grid {tuple(grid)}, got "
+                f"{init!r}; build it on the output size"
+            )
+        free = Mesh(_snap_boundary(init.vertices.detach().to(device=dev, dtype=dt), (h2, w2)), (h2, w2))
+        free, _ = repair_folds(free, min_area=cfg.min_area)
     info: dict[str, object] = {"steps": 0, "loss": float("nan"), "scales": sigma.tolist()}
 
     # stage 2: Adam on Object-IR's objective + the stage-1 energy as regulariser

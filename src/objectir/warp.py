@@ -24,12 +24,12 @@ from .mesh import Mesh
 
 __all__ = [
     "Warper",
-    "warp_image",
-    "map_points",
-    "map_boxes",
-    "quad_homographies",
-    "locate_points",
     "assign_pixels",
+    "locate_points",
+    "map_boxes",
+    "map_points",
+    "quad_homographies",
+    "warp_image",
 ]
 
 # Upper bound on candidate (quad, pixel) pairs per chunk when rasterising a deformed mesh.
@@ -39,7 +39,8 @@ _RASTER_CHUNK = 8_000_000
 def _check_pair(source: Mesh, target: Mesh) -> None:
     if not isinstance(source, Mesh) or not isinstance(target, Mesh):
         raise TypeError(
-            f"source and target must be objectir.Mesh, got {type(source).__name__} and {type(target).__name__}"
+            "source and target must be objectir.Mesh, "
+            f"got {type(source).__name__} and {type(target).__name__}"
         )
     if source.grid != target.grid:
         raise ShapeError(
@@ -181,7 +182,7 @@ def assign_pixels(mesh: Mesh, *, method: str = "auto") -> Tensor:
     if method not in ("auto", "strips", "raster"):
         raise ValueError(f"method must be 'auto', 'strips' or 'raster', got {method!r}")
     h, w = mesh.size
-    u, v = mesh.grid
+    _u, v = mesh.grid
     b = mesh.batch_size
     dev = mesh.device
     if method == "auto" and mesh.is_rigid():
@@ -253,7 +254,7 @@ def _assign_strips(mesh: Mesh) -> Tensor | None:
 
 def _count_from(starts: Tensor, n: int) -> Tensor:
     """``out[..., i] = #{k: starts[..., k] <= i} - 1`` for ``i < n``, as long."""
-    cnt = torch.zeros(starts.shape[:-1] + (n + 1,), dtype=torch.int32, device=starts.device)
+    cnt = torch.zeros((*starts.shape[:-1], n + 1), dtype=torch.int32, device=starts.device)
     cnt.scatter_add_(-1, starts, torch.ones_like(starts, dtype=torch.int32))
     return cnt.cumsum(-1, dtype=torch.int32)[..., :n].long() - 1
 
@@ -348,7 +349,8 @@ def warp_image(
         )
     if source.batch_size not in (1, image.shape[0]) or target.batch_size not in (1, image.shape[0]):
         raise ShapeError(
-            f"image batch {image.shape[0]} does not match mesh batches {source.batch_size}, {target.batch_size}"
+            f"image batch {image.shape[0]} does not match mesh batches "
+            f"{source.batch_size}, {target.batch_size}"
         )
     source, target, b = _broadcast(source, target, image.shape[0])
     source, target = source.to(image.dtype), target.to(image.dtype)
@@ -370,7 +372,9 @@ def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
     (h, w), (u, v), b = source.size, target.grid, target.batch_size
     dt = target.dtype
     # src_H_tgt per quad, with the source's pixel -> grid_sample normalisation folded in
-    norm = torch.tensor([[2.0 / w, 0.0, -1.0], [0.0, 2.0 / h, -1.0], [0.0, 0.0, 1.0]], device=target.device, dtype=dt)
+    norm = torch.tensor(
+        [[2.0 / w, 0.0, -1.0], [0.0, 2.0 / h, -1.0], [0.0, 0.0, 1.0]], device=target.device, dtype=dt
+    )
     hq = (norm @ quad_homographies(target, source).to(dt)).reshape(b, u, v, 9)
     if target.is_rigid():
         return _grid_rigid_target(hq, target), None
@@ -385,7 +389,7 @@ def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
 
     ``hq``: ``(B, U, V, 9)`` normalised ``src_H_tgt``. Returns ``(B, h', w', 2)``.
     """
-    b, u, v, _ = hq.shape
+    b, u, _v, _ = hq.shape
     h2, w2 = target.size
     dev, dt = hq.device, hq.dtype
     ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
@@ -489,7 +493,6 @@ def _box_boundary(boxes: Tensor, samples: int, source: Mesh) -> Tensor:
     edge between them, so the mapped side can jump there and both ends of the jump count."""
     x1, y1, x2, y2 = boxes.unbind(-1)
     t = torch.linspace(0, 1, samples + 1, device=boxes.device, dtype=boxes.dtype)
-    ts = [t]
     if source.is_rigid():
         (h, w), (u, v) = source.size, source.grid
         gx = torch.arange(1, v, device=boxes.device, dtype=boxes.dtype) * (w / v)
@@ -500,8 +503,8 @@ def _box_boundary(boxes: Tensor, samples: int, source: Mesh) -> Tensor:
         tx = ((gx - x1[..., None]) / (x2 - x1).clamp(min=1e-9)[..., None]).clamp(0, 1)
         ty = ((gy - y1[..., None]) / (y2 - y1).clamp(min=1e-9)[..., None]).clamp(0, 1)
     else:
-        tx = ty = boxes.new_zeros(boxes.shape[:-1] + (0,))
-    tt = t.expand(boxes.shape[:-1] + (-1,))
+        tx = ty = boxes.new_zeros((*boxes.shape[:-1], 0))
+    tt = t.expand((*boxes.shape[:-1], -1))
     txa = torch.cat([tt, tx], -1)
     tya = torch.cat([tt, ty], -1)
     xs = x1[..., None] + txa * (x2 - x1)[..., None]
@@ -513,9 +516,7 @@ def _box_boundary(boxes: Tensor, samples: int, source: Mesh) -> Tensor:
     return torch.cat([top, bottom, left, right], dim=-2)
 
 
-def map_boxes(
-    boxes: Tensor, source: Mesh, target: Mesh, *, samples: int = 32, clip: bool = True
-) -> Tensor:
+def map_boxes(boxes: Tensor, source: Mesh, target: Mesh, *, samples: int = 32, clip: bool = True) -> Tensor:
     """Map ``[x1, y1, x2, y2]`` boxes to the bounding box of their mapped boundary.
 
     The boundary is sampled densely (``samples`` points per side, plus the crossings with
@@ -553,7 +554,9 @@ def map_boxes(
     dt = torch.promote_types(bx.dtype, torch.float32)
     pts = _box_boundary(bx.to(dt), samples, source)  # (B, N, P, 2)
     p = pts.shape[2]
-    mapped = map_points(pts.reshape(b, n * p, 2), source, target).reshape(-1, n, p, 2)
+    mapped_pts = map_points(pts.reshape(b, n * p, 2), source, target)
+    assert isinstance(mapped_pts, Tensor)
+    mapped = mapped_pts.reshape(-1, n, p, 2)
     lo = mapped.amin(dim=2)
     hi = mapped.amax(dim=2)
     out = torch.cat([lo, hi], dim=-1)
