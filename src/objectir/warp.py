@@ -248,8 +248,22 @@ def _assign_strips(mesh: Mesh) -> Tensor | None:
     # (c + 0.5 >= x  <=>  c >= ceil(x - 0.5)), so a scatter and a running sum count them all
     col = _count_from(torch.ceil(xv - 0.5).clamp_(0, w).long(), w)  # (B, h, w)
     row = _count_from(torch.ceil(yh - 0.5).clamp_(0, h).long(), h).transpose(1, 2)  # (B, h, w)
+    if _covers_image(mesh):  # boundary on the image border: every pixel is inside
+        return row * v + col
     ok = (col >= 0) & (col < v) & (row >= 0) & (row < u)
     return torch.where(ok, row * v + col, -1)
+
+
+def _covers_image(mesh: Mesh) -> bool:
+    """Whether every boundary vertex lies exactly on its side of the image rectangle."""
+    h, w = mesh.size
+    x, y = mesh.vertices[..., 0], mesh.vertices[..., 1]
+    return bool(
+        (x[:, :, 0] == 0).all()
+        and (x[:, :, -1] == w).all()
+        and (y[:, 0, :] == 0).all()
+        and (y[:, -1, :] == h).all()
+    )
 
 
 def _count_from(starts: Tensor, n: int) -> Tensor:
@@ -368,7 +382,7 @@ def warp_image(
 
 def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
     """The ``F.grid_sample`` grid ``(B, h', w', 2)`` of the warp and its validity mask
-    (``None`` for a rigid target, which covers every pixel)."""
+    (``None`` when the target covers every pixel: rigid, or boundary on the image border)."""
     (h, w), (u, v), b = source.size, target.grid, target.batch_size
     dt = target.dtype
     # src_H_tgt per quad, with the source's pixel -> grid_sample normalisation folded in
@@ -379,7 +393,8 @@ def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
     if target.is_rigid():
         return _grid_rigid_target(hq, target), None
     idx = assign_pixels(target)  # (B, h2, w2)
-    return _grid_per_pixel(hq.reshape(b * u * v, 9), idx, target.size), idx >= 0
+    mask = None if _covers_image(target) else idx >= 0
+    return _grid_per_pixel(hq.reshape(b * u * v, 9), idx, target.size), mask
 
 
 def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
@@ -412,18 +427,26 @@ def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
 
 
 def _grid_per_pixel(table: Tensor, idx: Tensor, size: tuple[int, int]) -> Tensor:
-    """Sampling grid from per-pixel quad indices ``idx (B, h', w')`` into ``table (B*K, 9)``."""
+    """Sampling grid from per-pixel quad indices ``idx (B, h', w')`` into ``table (B*K, 9)``.
+
+    The terms of each homography row that depend on ``y`` only (``h1 y + h2`` etc.) are
+    tabulated per quad and pixel row, so each pixel gathers six numbers and finishes its
+    three homogeneous coordinates with a single multiply-add.
+    """
     b = idx.shape[0]
     h2, w2 = size
     k = table.shape[0] // b
-    offset = (torch.arange(b, device=idx.device) * k).view(b, 1, 1)
-    e = F.embedding(idx.clamp(min=0) + offset, table).unbind(-1)  # 9 x (B, h', w')
-    x = torch.arange(w2, device=table.device, dtype=table.dtype).view(1, 1, w2) + 0.5
-    y = torch.arange(h2, device=table.device, dtype=table.dtype).view(1, h2, 1) + 0.5
-    den = torch.addcmul(torch.addcmul(e[8], e[6], x), e[7], y)
-    gx = torch.addcmul(torch.addcmul(e[2], e[0], x), e[1], y)
-    gy = torch.addcmul(torch.addcmul(e[5], e[3], x), e[4], y)
-    return torch.stack([gx, gy], -1) / den.unsqueeze(-1)
+    dev, dt = table.device, table.dtype
+    ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
+    hv = table.view(b * k, 3, 3)
+    row_terms = (hv[:, :, 1:2] * ys + hv[:, :, 2:3]).transpose(1, 2).reshape(b * k * h2, 3)
+    x_coefs = hv[:, :, 0].contiguous()  # (B*K, 3)
+    quad = idx.clamp(min=0) + (torch.arange(b, device=dev) * k).view(b, 1, 1)
+    t = F.embedding(quad * h2 + torch.arange(h2, device=dev).view(1, h2, 1), row_terms)
+    a = F.embedding(quad, x_coefs)
+    x = (torch.arange(w2, device=dev, dtype=dt) + 0.5).view(1, 1, w2, 1)
+    num = torch.addcmul(t, a, x)  # (B, h', w', 3) homogeneous source coordinates
+    return num[..., :2] / num[..., 2:]
 
 
 def _points_batch(points: Tensor, name: str) -> tuple[Tensor, bool]:
