@@ -15,6 +15,7 @@ source mesh on the input mapped onto the rigid output mesh).
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections.abc import Sequence
@@ -29,13 +30,36 @@ from torch import Tensor, nn
 from ._checks import ShapeError, check_grid, check_size
 from ._convert import from_tensor, to_tensor
 from .mesh import Mesh, repair_folds
-from .solver import SolverConfig, _snap_boundary, solve_mesh
+from .solver import SolverConfig, _snap_boundary, invert_mesh, solve_mesh
 from .warp import Warper, map_boxes
 
-__all__ = ["Retargeter", "RetargetResult", "retarget", "target_size", "METHODS"]
+__all__ = ["METHODS", "RetargetResult", "Retargeter", "retarget", "target_size"]
 
 #: Methods :func:`retarget` accepts.
-METHODS = ("auto", "solver", "scale")
+METHODS = ("auto", "solver", "scale", "net", "net+refine")
+
+
+@functools.lru_cache(maxsize=4)
+def _default_model(device: str = "cpu", dtype: torch.dtype = torch.float32) -> nn.Module:
+    """The shipped network (:data:`objectir.models.DEFAULT`), loaded once per device and dtype."""
+    from .models import DEFAULT
+
+    return DEFAULT.build(device=device, dtype=dtype)
+
+
+def _auto_uses_net() -> bool:
+    """Whether ``method="auto"`` (without a model) runs the shipped network instead of the solver.
+
+    Only when the shipped weights met the quality bar measured by ``benchmarks/net.py``
+    (distortion error within 1.25x of the solver's at every benchmark ratio, with the same
+    scale retention and rectangularity; ``meets_auto_bar`` in their metadata) and their
+    metadata enables it (``use_for_auto``). The shipped ``objectir_small_v1`` meets the bar
+    (0.83x to 0.96x the solver's error) but does not enable it yet: ``"auto"`` runs the solver.
+    """
+    from .models import DEFAULT
+
+    meta = DEFAULT.meta
+    return bool(meta.get("meets_auto_bar") and meta.get("use_for_auto")) and DEFAULT.path.is_file()
 
 
 @dataclass
@@ -71,8 +95,10 @@ def target_size(
     """The output ``(h', w')`` for ``ratio`` (width, or ``(height, width)``) or an explicit ``size``.
 
     Example:
-        >>> target_size((683, 1024), 0.5), target_size((683, 1024), (0.5, 1.0)), target_size((10, 10), size=(4, 6))
-        ((683, 512), (342, 1024), (4, 6))
+        >>> target_size((683, 1024), 0.5), target_size((683, 1024), (0.5, 1.0))
+        ((683, 512), (342, 1024))
+        >>> target_size((10, 10), size=(4, 6))
+        (4, 6)
     """
     h, w = in_size
     if (ratio is None) == (size is None):
@@ -81,16 +107,20 @@ def target_size(
         return check_size(size, "size")
     if isinstance(ratio, (int, float)) and not isinstance(ratio, bool):
         rh, rw = 1.0, float(ratio)
-    elif isinstance(ratio, Sequence) and not isinstance(ratio, str) and len(ratio) == 2:
+    elif isinstance(ratio, (tuple, list)) and len(ratio) == 2:
         rh, rw = float(ratio[0]), float(ratio[1])
     else:
-        raise ValueError(f"ratio must be a number (width ratio) or a pair (height_ratio, width_ratio), got {ratio!r}")
+        raise ValueError(
+            f"ratio must be a number (width ratio) or a pair (height_ratio, width_ratio), got {ratio!r}"
+        )
     for name, r in (("height ratio", rh), ("width ratio", rw)):
         if not math.isfinite(r) or r <= 0:
             raise ValueError(f"{name} must be a finite number > 0, got {r!r}")
     h2, w2 = round(h * rh), round(w * rw)
     if h2 < 1 or w2 < 1:
-        raise ValueError(f"ratio {ratio!r} gives an empty output of size {(h2, w2)} from {in_size}; use a larger ratio")
+        raise ValueError(
+            f"ratio {ratio!r} gives an empty output of size {(h2, w2)} from {in_size}; use a larger ratio"
+        )
     return h2, w2
 
 
@@ -102,7 +132,9 @@ def _as_boxes(boxes: Any, in_size: tuple[int, int], name: str = "boxes") -> Tens
         try:
             t = torch.as_tensor(np.asarray(boxes, dtype=np.float64))
         except (TypeError, ValueError):
-            raise TypeError(f"{name} must be an (N, 4) array of [x1, y1, x2, y2], got {type(boxes).__name__}") from None
+            raise TypeError(
+                f"{name} must be an (N, 4) array of [x1, y1, x2, y2], got {type(boxes).__name__}"
+            ) from None
     if t.numel() == 0:
         return t.reshape(0, 4)
     if t.ndim == 1 and t.shape[0] == 4:
@@ -128,7 +160,8 @@ def _as_boxes(boxes: Any, in_size: tuple[int, int], name: str = "boxes") -> Tens
 
 
 def _as_importance(importance: Any, image: Tensor) -> Tensor | None:
-    """``None``, ``"saliency"`` or a map ``(H, W)``/``(1, H, W)``/``(B, 1, H, W)`` in [0, 1] -> ``(B, 1, H, W)``."""
+    """Normalise ``importance``: ``None``, ``"saliency"``, or a map ``(H, W)``, ``(1, H, W)`` or
+    ``(B, 1, H, W)`` in [0, 1], to ``(B, 1, H, W)``."""
     if importance is None:
         return None
     b, _, h, w = image.shape
@@ -152,6 +185,16 @@ def _as_importance(importance: Any, image: Tensor) -> Tensor | None:
     if not bool(torch.isfinite(t).all()) or float(t.min()) < 0 or float(t.max()) > 1:
         raise ValueError("importance must hold finite values in [0, 1]; rescale it, e.g. m / m.max()")
     return t.expand(b, -1, -1, -1)
+
+
+def _box_distortion(boxes: Tensor, source: Mesh, target: Mesh) -> float:
+    """The paper's distortion error (Sec. 3.3) of ``boxes`` mapped from ``source`` to ``target``."""
+    b = boxes.to(torch.float64).reshape(-1, 4)
+    mapped = map_boxes(b[None], source.to(torch.float64), target.to(torch.float64))[0]
+    ar_in = (b[:, 2] - b[:, 0]) / (b[:, 3] - b[:, 1])
+    wo = (mapped[:, 2] - mapped[:, 0]).clamp(min=0)
+    ho = (mapped[:, 3] - mapped[:, 1]).clamp(min=1e-9)
+    return float(((ar_in - wo / ho).abs() / ar_in).mean())
 
 
 def _work_size(in_size: tuple[int, int], work_area: int) -> tuple[int, int]:
@@ -187,7 +230,10 @@ class Retargeter(nn.Module):
     output mesh ``Mesh.rigid(h', w', grid)``: the deformed mesh ``M_f`` of the paper. For a
     reduction ``M_f`` is the target mesh (source: the rigid input mesh); for an
     enlargement, as in the paper, ``M_f`` scaled to the input size is the source mesh
-    and the rigid output mesh the target.
+    and the rigid output mesh the target. (A model with an ``enlargement`` attribute,
+    like :class:`objectir.models.MeshNet`, says which of the two its enlargement motion
+    means; it then overrides ``enlargement`` for the network path.) See
+    :mod:`objectir.models` for the shipped networks and :meth:`from_pretrained`.
 
     Args:
         model: the mesh model, or ``None`` for the per-image solver.
@@ -240,6 +286,26 @@ class Retargeter(nn.Module):
         self.antialias = antialias
         self.solver_threads = solver_threads
 
+    @classmethod
+    def from_pretrained(cls, name: Any = "default", **kwargs: Any) -> Retargeter:
+        """A :class:`Retargeter` with a shipped network (default :data:`objectir.models.DEFAULT`).
+
+        Args:
+            name: a registered weights name (``"default"``, ``"objectir_small_v1"``), a
+                :class:`objectir.models.Weights`, or the path of an exported weights file.
+            **kwargs: the other :class:`Retargeter` arguments (``grid`` defaults to the network's).
+
+        Example:
+            >>> r = Retargeter.from_pretrained(detector=None)
+            >>> r(torch.rand(1, 3, 60, 80), (60, 40), boxes=[torch.tensor([[10.0, 10.0, 30.0, 40.0]])]).method
+            'net'
+        """
+        from .models import load_model
+
+        model = load_model(name)
+        kwargs.setdefault("grid", getattr(model, "grid", (8, 8)))
+        return cls(model, **kwargs)
+
     # ------------------------------------------------------------------ objects
     def find_boxes(self, image: Tensor) -> list[Tensor]:
         """Boxes from the detector for each item of ``image`` ``(B, C, H, W)`` (none without one)."""
@@ -261,7 +327,12 @@ class Retargeter(nn.Module):
     ) -> tuple[Mesh, Mesh, dict[str, Any]]:
         """Full-resolution ``(source, target)`` meshes for ``image`` ``(B, C, H, W)`` -> ``size``.
 
-        ``importance``: optional ``(B, 1, H, W)`` soft importance in [0, 1] (solver only).
+        ``method``: ``"solver"`` (the per-image solver), ``"net"`` (the model, or the shipped
+        network when none is set), ``"net+refine"`` (the network's mesh as the starting point
+        of the solver's refinement), ``"auto"`` (the model if one is set; otherwise the shipped
+        network if it met the quality bar, see :func:`_auto_uses_net`, else the solver) or
+        ``"scale"``. ``importance``: optional ``(B, 1, H, W)`` soft importance in [0, 1] (solver
+        and refinement only).
         """
         b, _, h, w = image.shape
         h2, w2 = size
@@ -277,57 +348,112 @@ class Retargeter(nn.Module):
         info: dict[str, Any] = {"work_size": (hw, ww), "work_out_size": (h2w, w2w)}
         imp_small = None
         if importance is not None:
-            imp_small = F.interpolate(importance.to(dt), (hw, ww), mode="bilinear", align_corners=False, antialias=True)
-        if self.model is None:
-            srcs, tgts, infos = [], [], []
-            threads = torch.get_num_threads()
-            if self.solver_threads:
-                torch.set_num_threads(self.solver_threads)
-            try:
-                for i in range(b):
-                    s, t, inf = solve_mesh(
-                        small[i : i + 1],
-                        work_boxes[i],
-                        (h2w, w2w),
-                        self.grid,
-                        self.solver,
-                        enlargement=self.enlargement,
-                        importance=None if imp_small is None else imp_small[i : i + 1],
-                    )
-                    srcs.append(s.scale_to(h, w))
-                    tgts.append(t.scale_to(h2, w2))
-                    infos.append(inf)
-            finally:
-                torch.set_num_threads(threads)
-            info.update(method="solver", solver=infos)
-            return Mesh.cat(srcs).to(dt), Mesh.cat(tgts).to(dt), info
-        motion = self._run_model(small, (h2w, w2w), work_boxes)
+            imp_small = F.interpolate(
+                importance.to(dt), (hw, ww), mode="bilinear", align_corners=False, antialias=True
+            )
+        use_net = method in ("net", "net+refine") or (
+            method == "auto" and (self.model is not None or (importance is None and _auto_uses_net()))
+        )
+        if not use_net:
+            return self._solve(small, work_boxes, imp_small, (h, w), size, info, dt)
+        model = self.model if self.model is not None else _default_model(str(dev), torch.float32)
+        motion = self._run_model(model, small, (h2w, w2w), work_boxes)
         rigid_out = Mesh.rigid(h2w, w2w, self.grid, batch=b, device=dev, dtype=dt)
         m_f = rigid_out.deform(motion.to(dt))
-        if h2 * w2 > h * w and self.enlargement == "inverse":
+        enlargement = getattr(model, "enlargement", self.enlargement)
+        if h2 * w2 > h * w and enlargement == "inverse":
             src = Mesh(_snap_boundary(m_f.scale_to(h, w).vertices, (h, w)), (h, w))
             src, _ = repair_folds(src)
-            info.update(method="net")
-            return src, Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt), info
-        tgt = Mesh(_snap_boundary(m_f.scale_to(h2, w2).vertices, (h2, w2)), (h2, w2))
-        tgt, _ = repair_folds(tgt)
+            tgt = Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt)
+        else:
+            tgt = Mesh(_snap_boundary(m_f.scale_to(h2, w2).vertices, (h2, w2)), (h2, w2))
+            tgt, _ = repair_folds(tgt)
+            src = Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt)
         info.update(method="net")
-        return Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt), tgt, info
+        if method != "net+refine":
+            return src, tgt, info
+        # net+refine: the solver's refinement started from the network's (forward) mesh, kept
+        # for an item when it lowers the distortion error of that item's boxes
+        inits = m_f
+        if h2 * w2 > h * w and enlargement == "inverse":
+            src_w = Mesh(_snap_boundary(m_f.scale_to(hw, ww).vertices, (hw, ww)), (hw, ww))
+            inits = invert_mesh(repair_folds(src_w)[0], (h2w, w2w))
+        r_src, r_tgt, info = self._solve(
+            small, work_boxes, imp_small, (h, w), size, info, dt, inits=inits, name="net+refine"
+        )
+        kept = []
+        for i, bx in enumerate(boxes):
+            refined = _box_distortion(bx, r_src[i], r_tgt[i]) if bx.shape[0] else 0.0
+            kept.append(bool(bx.shape[0] > 0 and refined < _box_distortion(bx, src[i], tgt[i])))
+        sel = torch.tensor(kept, device=dev)[:, None, None, None]
+        info["refined"] = kept
+        return (
+            Mesh(torch.where(sel, r_src.vertices, src.vertices), (h, w)),
+            Mesh(torch.where(sel, r_tgt.vertices, tgt.vertices), (h2, w2)),
+            info,
+        )
 
-    def _run_model(self, small: Tensor, out_size: tuple[int, int], boxes: list[Tensor]) -> Tensor:
-        assert self.model is not None
+    def _solve(
+        self,
+        small: Tensor,
+        work_boxes: list[Tensor],
+        imp_small: Tensor | None,
+        in_size: tuple[int, int],
+        size: tuple[int, int],
+        info: dict[str, Any],
+        dt: torch.dtype,
+        *,
+        inits: Mesh | None = None,
+        name: str = "solver",
+    ) -> tuple[Mesh, Mesh, dict[str, Any]]:
+        """The per-image solver on every item (refining ``inits``, the free meshes, when given)."""
+        (h, w), (h2, w2) = in_size, size
+        h2w, w2w = info["work_out_size"]
+        srcs, tgts, infos = [], [], []
+        threads = torch.get_num_threads()
+        if self.solver_threads:
+            torch.set_num_threads(self.solver_threads)
+        try:
+            for i in range(small.shape[0]):
+                s, t, inf = solve_mesh(
+                    small[i : i + 1],
+                    work_boxes[i],
+                    (h2w, w2w),
+                    self.grid,
+                    self.solver,
+                    enlargement=self.enlargement,
+                    importance=None if imp_small is None else imp_small[i : i + 1],
+                    init=None if inits is None else inits[i],
+                )
+                srcs.append(s.scale_to(h, w))
+                tgts.append(t.scale_to(h2, w2))
+                infos.append(inf)
+        finally:
+            torch.set_num_threads(threads)
+        info.update(method=name, solver=infos)
+        return Mesh.cat(srcs).to(dt), Mesh.cat(tgts).to(dt), info
+
+    def _run_model(
+        self, model: nn.Module, small: Tensor, out_size: tuple[int, int], boxes: list[Tensor]
+    ) -> Tensor:
         n = max([bx.shape[0] for bx in boxes] + [0])
-        padded = small.new_zeros(small.shape[0], n, 4)
+        param = next(iter(model.parameters()), None)
+        mdt = param.dtype if param is not None and param.is_floating_point() else small.dtype
+        padded = small.new_zeros(small.shape[0], n, 4, dtype=mdt)
         valid = torch.zeros(small.shape[0], n, dtype=torch.bool, device=small.device)
         for i, bx in enumerate(boxes):
             padded[i, : bx.shape[0]] = bx
             valid[i, : bx.shape[0]] = True
-        motion = self.model(small, out_size, padded, valid)
+        motion = model(small.to(mdt), out_size, padded, valid)
         u, v = self.grid
         if not isinstance(motion, Tensor) or tuple(motion.shape) != (small.shape[0], u + 1, v + 1, 2):
             got = tuple(motion.shape) if isinstance(motion, Tensor) else type(motion).__name__
-            raise ShapeError(f"model must return motion of shape (B, {u + 1}, {v + 1}, 2), got {got}")
-        return motion
+            grid = getattr(model, "grid", None)
+            hint = (
+                f"; the network's grid is {tuple(grid)}, use grid={tuple(grid)}" if grid is not None else ""
+            )
+            raise ShapeError(f"model must return motion of shape (B, {u + 1}, {v + 1}, 2), got {got}{hint}")
+        return motion.to(small.dtype)
 
     # ------------------------------------------------------------------ forward
     def forward(
@@ -345,8 +471,11 @@ class Retargeter(nn.Module):
             image: input batch.
             size: output size.
             boxes: one ``(N_i, 4)`` tensor per item in input pixels, or ``None`` to detect.
-            method: ``"auto"``/``"solver"`` (the model if one is set, else the solver) or
-                ``"scale"`` (plain scaling through the warper).
+            method: ``"auto"`` (the model if one is set; else the shipped network when it met
+                the quality bar, else the solver), ``"solver"`` (always the per-image solver),
+                ``"net"`` (the model, or the shipped network), ``"net+refine"`` (the network's
+                mesh as the starting point of the solver's refinement) or ``"scale"`` (plain
+                scaling through the warper).
             importance: optional soft importance ``(B, 1, H, W)`` in [0, 1] that the solver
                 protects like boxes (weighted by the map), or ``"saliency"`` for the default
                 detector's saliency map (:func:`objectir.detect.importance_map`).
@@ -361,13 +490,15 @@ class Retargeter(nn.Module):
         if boxes is None:
             boxes = self.find_boxes(image)
         elif len(boxes) != image.shape[0]:
-            raise ValueError(f"boxes must hold one (N, 4) tensor per image: {image.shape[0]} expected, got {len(boxes)}")
+            raise ValueError(
+                f"boxes must hold one (N, 4) tensor per image: {image.shape[0]} expected, got {len(boxes)}"
+            )
         boxes = [torch.as_tensor(bx).to(image).reshape(-1, 4) for bx in boxes]
         t1 = time.perf_counter()
         imp = _as_importance(importance, image)
         src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
         t2 = time.perf_counter()
-        warp_in = _antialias(image, image.shape[-2:], size) if self.antialias else image
+        warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size) if self.antialias else image
         out = self.warper(warp_in, src, tgt)
         assert isinstance(out, Tensor)
         t3 = time.perf_counter()
@@ -400,8 +531,11 @@ def retarget(
         boxes: ``(N, 4)`` ``[x1, y1, x2, y2]`` input pixel boxes of the objects to protect
             (for a batch: one per image). ``None``: found by ``detector``. An empty array
             means "no objects".
-        method: ``"auto"`` (the best available: the per-image solver), ``"solver"``, or
-            ``"scale"`` (plain scaling, for comparison).
+        method: ``"auto"`` (the best available: the per-image solver; the shipped network
+            once its metadata enables it, see ``docs/training.md``),
+            ``"solver"`` (the per-image solver), ``"net"`` (the shipped network, or the
+            retargeter's model: milliseconds), ``"net+refine"`` (the network's mesh refined by a
+            few solver steps) or ``"scale"`` (plain scaling, for comparison).
         grid: ``(U, V)`` mesh quads.
         detector: object source when ``boxes`` is ``None`` (see :mod:`objectir.detect`).
         return_result: return a :class:`RetargetResult` instead of the image alone.
@@ -435,9 +569,15 @@ def retarget(
     out_size = target_size((h, w), ratio, size)
     if boxes is None:
         box_list = None
-    elif tensor.shape[0] > 1 and isinstance(boxes, (list, tuple)) and len(boxes) == tensor.shape[0] and all(
-        isinstance(bx, (Tensor, np.ndarray)) or (isinstance(bx, (list, tuple)) and (not bx or np.ndim(bx) == 2))
-        for bx in boxes
+    elif (
+        tensor.shape[0] > 1
+        and isinstance(boxes, (list, tuple))
+        and len(boxes) == tensor.shape[0]
+        and all(
+            isinstance(bx, (Tensor, np.ndarray))
+            or (isinstance(bx, (list, tuple)) and (not bx or np.ndim(bx) == 2))
+            for bx in boxes
+        )
     ):
         box_list = [_as_boxes(bx, (h, w), f"boxes[{i}]") for i, bx in enumerate(boxes)]
     else:
