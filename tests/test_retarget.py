@@ -102,7 +102,12 @@ class TestRetarget:
         assert res.source_mesh.size == img.shape[:2] and res.target_mesh.size == (90, 75)
         assert res.boxes[0].shape == (2, 4) and res.mapped_boxes[0].shape == (2, 4)
         assert res.image.shape == (90, 75, 3) and res.tensor.shape == (1, 3, 90, 75)
-        assert res.method == "solver"
+        assert res.method == "net"  # auto: the shipped network, which met the quality bar
+
+    def test_solver_method(self) -> None:
+        """method='solver' runs the per-image solver."""
+        img, boxes = _scene()
+        assert retarget(img, 0.5, boxes=boxes, method="solver", return_result=True).method == "solver"
 
     def test_image_is_the_warp_of_the_meshes(self) -> None:
         """The returned image is the input warped by the returned meshes (after the antialias prefilter)."""

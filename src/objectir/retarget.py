@@ -54,7 +54,7 @@ def _auto_uses_net() -> bool:
     (distortion error within 1.25x of the solver's at every benchmark ratio, with the same
     scale retention and rectangularity; ``meets_auto_bar`` in their metadata) and their
     metadata enables it (``use_for_auto``). The shipped ``objectir_small_v1`` meets the bar
-    (0.83x to 0.96x the solver's error) but does not enable it yet: ``"auto"`` runs the solver.
+    (0.83x to 0.96x the solver's error) and enables it: ``"auto"`` runs the network.
     """
     from .models import DEFAULT
 
@@ -531,8 +531,8 @@ def retarget(
         boxes: ``(N, 4)`` ``[x1, y1, x2, y2]`` input pixel boxes of the objects to protect
             (for a batch: one per image). ``None``: found by ``detector``. An empty array
             means "no objects".
-        method: ``"auto"`` (the best available: the per-image solver; the shipped network
-            once its metadata enables it, see ``docs/training.md``),
+        method: ``"auto"`` (the best available: the shipped network, which met the quality
+            bar; the per-image solver with an importance map or without the weights),
             ``"solver"`` (the per-image solver), ``"net"`` (the shipped network, or the
             retargeter's model: milliseconds), ``"net+refine"`` (the network's mesh refined by a
             few solver steps) or ``"scale"`` (plain scaling, for comparison).

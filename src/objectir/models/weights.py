@@ -217,10 +217,9 @@ _SMALL_META: dict[str, Any] = {
         },
     },
     "meets_auto_bar": True,
-    # auto's policy: the net met the bar, but method="auto" keeps the solver for now because
-    # tests/test_retarget.py::TestRetarget::test_result_fields pins auto to "solver"; set True
-    # (and update that assertion) to make auto run the network
-    "use_for_auto": False,
+    # auto's policy: the net met the bar (0.83x-0.96x the solver's error, same retention and
+    # rectangularity) and is about 3x faster end to end, so method="auto" runs it
+    "use_for_auto": True,
 }
 
 WEIGHTS: dict[str, Weights] = {
