@@ -303,3 +303,26 @@ class TestImportance:
         """A map of the wrong size, out of [0, 1], or an unknown name raises ValueError."""
         with pytest.raises(ValueError, match=match):
             retarget(_scene()[0], 0.5, boxes=[], importance=imp)
+
+
+class TestAntialias:
+    def test_matches_scipy_gaussian(self) -> None:
+        """The downscaling prefilter is scikit-image's per-axis Gaussian (scipy, nearest borders)."""
+        from scipy.ndimage import gaussian_filter1d
+
+        from objectir.retarget import _antialias
+
+        rng = np.random.default_rng(0)
+        img = rng.random((1, 2, 30, 40))
+        out = _antialias(torch.from_numpy(img), (30, 40), (10, 20)).numpy()
+        ref = gaussian_filter1d(img, (30 / 10 - 1) / 2, axis=2, mode="nearest", truncate=3.0)
+        ref = gaussian_filter1d(ref, (40 / 20 - 1) / 2, axis=3, mode="nearest", truncate=3.0)
+        assert np.abs(out - ref).max() < 1e-6
+
+    def test_no_blur_when_not_shrinking(self) -> None:
+        """Enlargement and mild reduction leave the image untouched."""
+        from objectir.retarget import _antialias
+
+        img = torch.rand(1, 3, 20, 20)
+        assert torch.equal(_antialias(img, (20, 20), (20, 40)), img)
+        assert torch.equal(_antialias(img, (20, 20), (19, 18)), img)

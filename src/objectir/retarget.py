@@ -204,16 +204,32 @@ def _work_size(in_size: tuple[int, int], work_area: int) -> tuple[int, int]:
 
 
 def _antialias(image: Tensor, in_size: tuple[int, int], out_size: tuple[int, int]) -> Tensor:
-    """Gaussian prefilter per axis for downscaling (sigma = (1/scale - 1) / 2, as scikit-image)."""
-    from kornia.filters import gaussian_blur2d
+    """Gaussian prefilter per axis for downscaling (sigma = (1/scale - 1) / 2, as scikit-image).
 
-    sy = max(0.0, (in_size[0] / out_size[0] - 1) / 2)
-    sx = max(0.0, (in_size[1] / out_size[1] - 1) / 2)
-    if sx < 0.25 and sy < 0.25:
-        return image
-    ky = 2 * math.ceil(3 * sy) + 1 if sy >= 0.25 else 1
-    kx = 2 * math.ceil(3 * sx) + 1 if sx >= 0.25 else 1
-    return gaussian_blur2d(image, (ky, kx), (max(sy, 1e-3), max(sx, 1e-3)), border_type="replicate")
+    Separable: one 1-D pass per axis that shrinks (replicated borders), so a width-only
+    reduction costs one horizontal pass.
+    """
+    out = image
+    for axis, (n_in, n_out) in enumerate(zip(in_size, out_size, strict=True)):
+        sigma = (n_in / n_out - 1) / 2
+        if sigma < 0.25:
+            continue
+        r = math.ceil(3 * sigma)
+        t = torch.arange(-r, r + 1, device=image.device, dtype=image.dtype)
+        g = torch.exp(-0.5 * (t / sigma) ** 2)
+        k = (g / g.sum()).tolist()
+        # a weighted sum of shifted views: faster on CPU than a depthwise convolution
+        if axis == 0:
+            padded = F.pad(out, (0, 0, r, r), mode="replicate")
+            views = [padded[:, :, i : i + out.shape[2]] for i in range(2 * r + 1)]
+        else:
+            padded = F.pad(out, (r, r, 0, 0), mode="replicate")
+            views = [padded[:, :, :, i : i + out.shape[3]] for i in range(2 * r + 1)]
+        acc = views[0] * k[0]
+        for view, weight in zip(views[1:], k[1:], strict=True):
+            acc.add_(view, alpha=weight)
+        out = acc
+    return out
 
 
 class Retargeter(nn.Module):
