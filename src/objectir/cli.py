@@ -153,7 +153,8 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             importance = "saliency"
         elif args.importance:
             with Image.open(args.importance) as im:
-                m = np.asarray(im.convert("L").resize((img.shape[1], img.shape[0]), Image.Resampling.BILINEAR))
+                size = (img.shape[1], img.shape[0])
+                m = np.asarray(im.convert("L").resize(size, Image.Resampling.BILINEAR))
             importance = m.astype(np.float32) / 255
         try:
             res = retarget(
