@@ -194,7 +194,7 @@ def assign_pixels(mesh: Mesh, *, method: str = "auto") -> Tensor:
     if method != "raster":
         out = _assign_strips(mesh)
         if out is not None:
-            return out
+            return out.long()
         if method == "strips":
             raise ValueError(
                 "mesh grid lines are not monotone enough for exact strip assignment; use method='raster'"
@@ -267,10 +267,11 @@ def _covers_image(mesh: Mesh) -> bool:
 
 
 def _count_from(starts: Tensor, n: int) -> Tensor:
-    """``out[..., i] = #{k: starts[..., k] <= i} - 1`` for ``i < n``, as long."""
+    """``out[..., i] = #{k: starts[..., k] <= i} - 1`` for ``i < n``, as int32."""
     cnt = torch.zeros((*starts.shape[:-1], n + 1), dtype=torch.int32, device=starts.device)
     cnt.scatter_add_(-1, starts, torch.ones_like(starts, dtype=torch.int32))
-    return cnt.cumsum(-1, dtype=torch.int32)[..., :n].long() - 1
+    out = cnt.cumsum(-1, dtype=torch.int32)[..., :n]
+    return out.sub_(1)
 
 
 def _assign_raster(mesh: Mesh) -> Tensor:
@@ -392,9 +393,12 @@ def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
     hq = (norm @ quad_homographies(target, source).to(dt)).reshape(b, u, v, 9)
     if target.is_rigid():
         return _grid_rigid_target(hq, target), None
-    idx = assign_pixels(target)  # (B, h2, w2)
-    mask = None if _covers_image(target) else idx >= 0
-    return _grid_per_pixel(hq.reshape(b * u * v, 9), idx, target.size), mask
+    idx = _assign_strips(target)  # (B, h2, w2) int32, or None where strips are not exact
+    if idx is None:
+        idx = assign_pixels(target, method="raster")
+    covered = _covers_image(target)
+    grid = _grid_per_pixel(hq.reshape(b * u * v, 9), idx, target.size, covered=covered)
+    return grid, None if covered else idx >= 0
 
 
 def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
@@ -404,48 +408,52 @@ def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
 
     ``hq``: ``(B, U, V, 9)`` normalised ``src_H_tgt``. Returns ``(B, h', w', 2)``.
     """
-    b, u, _v, _ = hq.shape
+    b, u, v, _ = hq.shape
     h2, w2 = target.size
     dev, dt = hq.device, hq.dtype
     ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
     xs = torch.arange(w2, device=dev, dtype=dt) + 0.5
     row, col = _rigid_index(xs[:1].expand(h2), ys, target)[0], _rigid_index(xs, ys[:1].expand(w2), target)[1]
     bounds = torch.searchsorted(row, torch.arange(u + 1, device=dev)).tolist()
-    per_col = hq[:, :, col]  # (B, U, w', 9)
-    x = xs.view(1, 1, w2)
+    per_col = hq.view(b, u, v, 3, 3)[:, :, col]  # (B, U, w', 3, 3): rows (a, b, c) per column
+    x = xs.view(1, w2, 1)
     grid = torch.empty(b, h2, w2, 2, device=dev, dtype=dt)
     for i in range(u):
         r0, r1 = bounds[i], bounds[i + 1]
         if r1 <= r0:
             continue
-        e = per_col[:, i, None].unbind(-1)  # 9 x (B, 1, w')
-        y = ys[r0:r1].view(1, -1, 1)
-        den = torch.addcmul(e[6] * x + e[8], e[7], y)
-        grid[:, r0:r1, :, 0] = torch.addcmul(e[0] * x + e[2], e[1], y) / den
-        grid[:, r0:r1, :, 1] = torch.addcmul(e[3] * x + e[5], e[4], y) / den
+        hb = per_col[:, i]  # (B, w', 3, 3)
+        ax_c = (hb[..., 0] * x + hb[..., 2]).unsqueeze(1)  # (B, 1, w', 3): a x + c per column
+        y = ys[r0:r1].view(1, -1, 1, 1)
+        num = torch.addcmul(ax_c, hb[..., 1].unsqueeze(1), y)  # (B, rows, w', 3) homogeneous
+        grid[:, r0:r1] = num[..., :2] / num[..., 2:]
     return grid
 
 
-def _grid_per_pixel(table: Tensor, idx: Tensor, size: tuple[int, int]) -> Tensor:
+def _grid_per_pixel(table: Tensor, idx: Tensor, size: tuple[int, int], *, covered: bool = False) -> Tensor:
     """Sampling grid from per-pixel quad indices ``idx (B, h', w')`` into ``table (B*K, 9)``.
 
-    The terms of each homography row that depend on ``y`` only (``h1 y + h2`` etc.) are
-    tabulated per quad and pixel row, so each pixel gathers six numbers and finishes its
-    three homogeneous coordinates with a single multiply-add.
+    Each homography row ``(a, b, c)`` is evaluated as ``a x + (b y + c)``: the ``y`` terms are
+    tabulated per quad and pixel row next to the ``x`` coefficients, so each pixel gathers one
+    row of six numbers and finishes its three homogeneous coordinates with one multiply-add.
+    ``covered``: every index is valid (no ``-1``), which skips a clamp.
     """
     b = idx.shape[0]
     h2, w2 = size
     k = table.shape[0] // b
     dev, dt = table.device, table.dtype
     ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
-    hv = table.view(b * k, 3, 3)
-    row_terms = (hv[:, :, 1:2] * ys + hv[:, :, 2:3]).transpose(1, 2).reshape(b * k * h2, 3)
-    x_coefs = hv[:, :, 0].contiguous()  # (B*K, 3)
-    quad = idx.clamp(min=0) + (torch.arange(b, device=dev) * k).view(b, 1, 1)
-    t = F.embedding(quad * h2 + torch.arange(h2, device=dev).view(1, h2, 1), row_terms)
-    a = F.embedding(quad, x_coefs)
+    hv = table.view(b * k, 1, 3, 3)
+    row_terms = hv[..., 1] * ys.view(1, h2, 1) + hv[..., 2]  # (B*K, h', 3)
+    x_coefs = hv[..., 0].expand(-1, h2, -1)  # (B*K, h', 3)
+    rows = torch.cat([x_coefs, row_terms], -1).reshape(b * k * h2, 6)
+    lookup = (idx if covered else idx.clamp(min=0)).to(torch.int32) * h2
+    lookup += torch.arange(h2, device=dev, dtype=torch.int32).view(1, h2, 1)
+    if b > 1:
+        lookup += (torch.arange(b, device=dev, dtype=torch.int32) * (k * h2)).view(b, 1, 1)
+    e = F.embedding(lookup, rows)  # (B, h', w', 6)
     x = (torch.arange(w2, device=dev, dtype=dt) + 0.5).view(1, 1, w2, 1)
-    num = torch.addcmul(t, a, x)  # (B, h', w', 3) homogeneous source coordinates
+    num = torch.addcmul(e[..., 3:], e[..., :3], x)  # (B, h', w', 3) homogeneous source coordinates
     return num[..., :2] / num[..., 2:]
 
 
