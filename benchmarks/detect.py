@@ -41,19 +41,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
 from objectir.detect import SaliencyDetector, detect_boxes  # noqa: E402
+from objectir.detect.saliency import _iou_np  # noqa: E402
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    a = np.asarray(a, float).reshape(-1, 4)
-    b = np.asarray(b, float).reshape(-1, 4)
-    x1 = np.maximum(a[:, None, 0], b[None, :, 0])
-    y1 = np.maximum(a[:, None, 1], b[None, :, 1])
-    x2 = np.minimum(a[:, None, 2], b[None, :, 2])
-    y2 = np.minimum(a[:, None, 3], b[None, :, 3])
-    inter = np.clip(x2 - x1, 0, None) * np.clip(y2 - y1, 0, None)
-    aa = (a[:, 2] - a[:, 0]) * (a[:, 3] - a[:, 1])
-    bb = (b[:, 2] - b[:, 0]) * (b[:, 3] - b[:, 1])
-    return inter / np.maximum(aa[:, None] + bb[None, :] - inter, 1e-12)
+    """Pairwise IoU of ``[x1, y1, x2, y2]`` boxes (the detector's own helper)."""
+    return _iou_np(np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4))
 
 
 def matches(pred: np.ndarray, gt: np.ndarray, thr: float) -> int:
