@@ -51,8 +51,9 @@ class SolverConfig:
         straightness: weight keeping grid lines straight in the background (objects: 1).
         scale_prior: weight pulling each object's own scale towards the paper's ``s``.
         min_edge: shortest edge allowed, as a fraction of its plain-scaling length.
-        lambda_o, lambda_g, lambda_b: the paper's loss weights.
-        lambda_r: weight of the stage-1 energy as a regulariser during refinement.
+        lambda_o, lambda_b: the paper's object and boundary loss weights.
+        lambda_r: weight of the stage-1 energy during refinement; it is the geometric term
+            (Eq. 3 with per-object scales, squared norm), so it replaces the paper's ``λ_g``.
         min_area: smallest corner-triangle area kept, as a fraction of the rigid one.
         object_loss: include the object loss (needs one warp per step).
     """
@@ -66,7 +67,6 @@ class SolverConfig:
     scale_prior: float = 0.05
     min_edge: float = 0.15
     lambda_o: float = 1.0
-    lambda_g: float = 0.1
     lambda_b: float = 0.01
     lambda_r: float = 1.0
     min_area: float = 0.1

@@ -119,6 +119,17 @@ def _rigid_index(x: Tensor, y: Tensor, mesh: Mesh) -> tuple[Tensor, Tensor]:
     return row, col
 
 
+def _pixel_quads(mesh: Mesh) -> tuple[Tensor, Tensor]:
+    """Quad row of each pixel row ``(h,)`` and quad column of each pixel column ``(w,)`` of a
+    rigid mesh (pixel centres, ties to the lower/right quad as everywhere else)."""
+    h, w = mesh.size
+    ys = torch.arange(h, device=mesh.device, dtype=torch.float64) + 0.5
+    xs = torch.arange(w, device=mesh.device, dtype=torch.float64) + 0.5
+    row, _ = _rigid_index(xs[:1].expand(h), ys, mesh)
+    _, col = _rigid_index(xs, ys[:1].expand(w), mesh)
+    return row, col
+
+
 def locate_points(points: Tensor, mesh: Mesh) -> Tensor:
     """Index ``i * V + j`` of the quad of ``mesh`` containing each point, ``-1`` if none.
 
@@ -181,15 +192,10 @@ def assign_pixels(mesh: Mesh, *, method: str = "auto") -> Tensor:
     """
     if method not in ("auto", "strips", "raster"):
         raise ValueError(f"method must be 'auto', 'strips' or 'raster', got {method!r}")
-    h, w = mesh.size
-    _u, v = mesh.grid
+    v = mesh.grid[1]
     b = mesh.batch_size
-    dev = mesh.device
     if method == "auto" and mesh.is_rigid():
-        ys = torch.arange(h, device=dev, dtype=torch.float64) + 0.5
-        xs = torch.arange(w, device=dev, dtype=torch.float64) + 0.5
-        row, _ = _rigid_index(xs[:1].expand(h), ys, mesh)
-        _, col = _rigid_index(xs, ys[:1].expand(w), mesh)
+        row, col = _pixel_quads(mesh)
         return (row[:, None] * v + col[None, :]).unsqueeze(0).expand(b, -1, -1).contiguous()
     if method != "raster":
         out = _assign_strips(mesh)
@@ -413,7 +419,7 @@ def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
     dev, dt = hq.device, hq.dtype
     ys = torch.arange(h2, device=dev, dtype=dt) + 0.5
     xs = torch.arange(w2, device=dev, dtype=dt) + 0.5
-    row, col = _rigid_index(xs[:1].expand(h2), ys, target)[0], _rigid_index(xs, ys[:1].expand(w2), target)[1]
+    row, col = _pixel_quads(target)
     bounds = torch.searchsorted(row, torch.arange(u + 1, device=dev)).tolist()
     per_col = hq.view(b, u, v, 3, 3)[:, :, col]  # (B, U, w', 3, 3): rows (a, b, c) per column
     x = xs.view(1, w2, 1)
