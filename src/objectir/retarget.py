@@ -189,12 +189,11 @@ def _as_importance(importance: Any, image: Tensor) -> Tensor | None:
 
 def _box_distortion(boxes: Tensor, source: Mesh, target: Mesh) -> float:
     """The paper's distortion error (Sec. 3.3) of ``boxes`` mapped from ``source`` to ``target``."""
+    from .metrics import distortion_error
+
     b = boxes.to(torch.float64).reshape(-1, 4)
     mapped = map_boxes(b[None], source.to(torch.float64), target.to(torch.float64))[0]
-    ar_in = (b[:, 2] - b[:, 0]) / (b[:, 3] - b[:, 1])
-    wo = (mapped[:, 2] - mapped[:, 0]).clamp(min=0)
-    ho = (mapped[:, 3] - mapped[:, 1]).clamp(min=1e-9)
-    return float(((ar_in - wo / ho).abs() / ar_in).mean())
+    return float(distortion_error(b, mapped))
 
 
 def _work_size(in_size: tuple[int, int], work_area: int) -> tuple[int, int]:
