@@ -52,7 +52,8 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from objectir.evaluate import _machine, available_methods  # noqa: E402
+from objectir.evaluation import available_methods  # noqa: E402
+from objectir.evaluation.report import _machine  # noqa: E402
 
 WIDTHS = (256, 512, 1024, 2048, 4096)
 RATIOS = (0.5, 1.5)

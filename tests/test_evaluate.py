@@ -14,6 +14,8 @@ import pytest
 from PIL import Image
 
 import objectir.evaluate as ev
+import objectir.evaluation.methods as ev_methods
+import objectir.evaluation.runner as ev_runner
 from objectir.evaluate import available_methods, evaluate, load_dataset, load_published, run_method
 
 # three generated images, widths divisible by 4 so every ratio gives a whole-pixel width
@@ -168,7 +170,7 @@ class TestAvailableMethods:
         assert got["solver"] is None and got["scale"] is None and got["crop"] is None
         assert "METHODS" in str(got["net"]) and "METHODS" in str(got["net+refine+det"])
         monkeypatch.setattr(rt, "METHODS", ("auto", "solver", "scale", "net"))
-        monkeypatch.setattr(ev, "_probe", lambda method, methods: None)
+        monkeypatch.setattr(ev_methods, "_probe", lambda method, methods: None)
         assert available_methods()["net"] is None
 
     def test_listed_but_unrunnable_is_skipped(self, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -180,9 +182,9 @@ class TestAvailableMethods:
 
         monkeypatch.setattr(rt, "METHODS", ("auto", "solver", "scale", "net", "probe-test"))
         monkeypatch.setattr(rt, "retarget", no_weights)
-        ev._probe.cache_clear()
-        assert "nowhere.pt" in str(ev._probe("net", rt.METHODS))
-        ev._probe.cache_clear()
+        ev_methods._probe.cache_clear()
+        assert "nowhere.pt" in str(ev_methods._probe("net", rt.METHODS))
+        ev_methods._probe.cache_clear()
 
     def test_skipped_methods_are_reported(self, data: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         """A method that cannot run here is skipped with its reason, not run and not fatal."""
@@ -236,7 +238,7 @@ class TestEvaluate:
                 raise RuntimeError("boom on b")
             return real(method, image, ratio, boxes)
 
-        monkeypatch.setattr(ev, "run_method", flaky)
+        monkeypatch.setattr(ev_runner, "run_method", flaky)
         rep = evaluate(data, methods=["scale"], ratios=(0.5,), progress=False)
         row = rep.cell("scale", "0.5x")
         assert row["failures"] == 1 and row["images"] == 2
@@ -315,10 +317,10 @@ class TestCommandLine:
             parser().parse_args(["eval", str(data), "--ratios", "0.5,-1"])
 
     def test_registered_as_plugin(self) -> None:
-        """objectir.cli lists objectir.evaluate among its subcommand plugins."""
+        """objectir.cli lists objectir.evaluation among its subcommand plugins."""
         from objectir import cli as cli_mod
 
-        assert "objectir.evaluate" in cli_mod._PLUGINS
+        assert "objectir.evaluation" in cli_mod._PLUGINS
 
 
 def test_published_loader(data: Path) -> None:

@@ -1,0 +1,213 @@
+"""Evaluation data: images with object boxes and published results of other methods."""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+# ----------------------------------------------------------------------------- data
+
+
+@dataclass
+class Sample:
+    """One evaluation image.
+
+    Attributes:
+        name: file name (no folders), the key of published results.
+        path: the image file.
+        boxes: ``(N, 4)`` float64 ``[x1, y1, x2, y2]`` input pixels (degenerate boxes dropped).
+        labels: one label per box (``""`` when the annotations have none).
+        rel: the path relative to the data folder, as annotations name it (e.g. ``images/a.png``).
+    """
+
+    name: str
+    path: Path
+    boxes: np.ndarray
+    labels: list[str] = field(default_factory=list)
+    rel: str = ""
+
+    def load(self) -> np.ndarray:
+        """The image as an ``(H, W, 3)`` uint8 array (alpha and palettes flattened to RGB)."""
+        from PIL import Image
+
+        with Image.open(self.path) as im:
+            return np.asarray(im.convert("RGB"))
+
+
+def _find_annotations(data: Path) -> Path:
+    if data.is_file():
+        return data
+    for name in ("annotations.json", "instances.json", "coco.json"):
+        if (data / name).is_file():
+            return data / name
+    found = sorted(data.glob("*.json")) + sorted(data.glob("annotations/*.json"))
+    found = [p for p in found if p.name != "baseline_boxes.json"]
+    if len(found) == 1:
+        return found[0]
+    raise FileNotFoundError(
+        f"no annotations in {data}: expected annotations.json (retarget-dev format) or one COCO .json; "
+        "name the file with --annotations"
+    )
+
+
+def _resolve_image(root: Path, ref: str) -> Path | None:
+    for cand in (root / ref, root / "images" / ref, root / Path(ref).name, root / "images" / Path(ref).name):
+        if cand.is_file():
+            return cand
+    return None
+
+
+def load_dataset(
+    data: str | os.PathLike[str],
+    annotations: str | os.PathLike[str] | None = None,
+    *,
+    limit: int | None = None,
+) -> list[Sample]:
+    """Read the images and boxes of an evaluation set.
+
+    Formats (detected from the JSON): the retarget-dev ``annotations.json`` (``images[]`` with
+    ``file`` and ``boxes[].xyxy``), a COCO file (``images``/``annotations`` with ``bbox = [x, y, w,
+    h]``), or anything :func:`objectir.cli.load_boxes_file` reads (``{file name: [[x1, y1, x2, y2],
+    ...]}``). Images are looked up as named, under ``images/``, or by file name in ``data``.
+
+    Args:
+        data: the data folder (or the annotation file itself, whose folder holds the images).
+        annotations: the annotation file (default: ``data/annotations.json``, else the only
+            ``.json`` in ``data``).
+        limit: keep the first ``limit`` images (in annotation order).
+
+    Returns:
+        The :class:`Sample` list, in annotation order.
+
+    Raises:
+        FileNotFoundError: no annotations, or an image they name is missing.
+        ValueError: an unreadable annotation file.
+    """
+    from ..cli import load_boxes_file
+
+    root = Path(data)
+    ann = Path(annotations) if annotations is not None else _find_annotations(root)
+    if root.is_file():
+        root = root.parent
+    try:
+        raw = json.loads(ann.read_text())
+    except (OSError, json.JSONDecodeError) as err:
+        raise ValueError(f"cannot read annotations {ann}: {err}") from None
+    entries: list[tuple[str, list[list[float]], list[str]]] = []
+    if (
+        isinstance(raw, dict)
+        and isinstance(raw.get("images"), list)
+        and isinstance(raw.get("annotations"), list)
+    ):
+        names = {im["id"]: im["file_name"] for im in raw["images"]}
+        per: dict[Any, tuple[list[list[float]], list[str]]] = {i: ([], []) for i in names}
+        cats = {c["id"]: c.get("name", str(c["id"])) for c in raw.get("categories", [])}
+        for a in raw["annotations"]:
+            x, y, w, h = (float(t) for t in a["bbox"])
+            per[a["image_id"]][0].append([x, y, x + w, y + h])
+            per[a["image_id"]][1].append(str(cats.get(a.get("category_id"), "")))
+        entries = [(names[i], per[i][0], per[i][1]) for i in names]
+    elif isinstance(raw, dict) and isinstance(raw.get("images"), list):
+        for im in raw["images"]:
+            bx = im.get("boxes", [])
+            entries.append(
+                (
+                    im["file"],
+                    [list(b["xyxy"]) if isinstance(b, dict) else list(b) for b in bx],
+                    [str(b.get("label", "")) if isinstance(b, dict) else "" for b in bx],
+                )
+            )
+    else:
+        loaded = load_boxes_file(ann)
+        if not isinstance(loaded, dict):
+            raise ValueError(
+                f"annotations {ann} hold one list of boxes; name each image's boxes ({{file: boxes}})"
+            )
+        entries = [(k, v, [""] * len(v)) for k, v in loaded.items()]
+    samples = []
+    for ref, boxes, labels in entries[: limit if limit is not None else None]:
+        path = _resolve_image(root, ref)
+        if path is None:
+            raise FileNotFoundError(
+                f"image {ref!r} named in {ann} is not in {root} (nor in {root / 'images'})"
+            )
+        arr = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+        good = (arr[:, 2] > arr[:, 0]) & (arr[:, 3] > arr[:, 1])
+        samples.append(
+            Sample(
+                Path(ref).name, path, arr[good], [lb for lb, g in zip(labels, good, strict=True) if g], ref
+            )
+        )
+    return samples
+
+
+@dataclass
+class _Published:
+    code: str
+    ratio: float
+    image: str  # input file name
+    boxes: list[list[float] | None]
+    out_size: tuple[int, int] | None
+    file: str
+
+
+def load_published(
+    data: str | os.PathLike[str], path: str | os.PathLike[str] | None = None
+) -> list[_Published]:
+    """Read published results' output boxes (``baseline_boxes.json``, retarget-dev format).
+
+    Each entry: ``file``, ``input`` (the input image), ``method``, ``width_ratio`` and ``boxes``
+    (aligned with the input's boxes; ``null`` for an object that is gone). Output sizes come from
+    ``annotations.json``'s ``baselines[]`` (``width``, ``height``) when present.
+
+    Args:
+        data: the data folder.
+        path: the file (default ``data/baseline_boxes.json``).
+
+    Returns:
+        A list of entries (empty when there is no such file).
+    """
+    root = Path(data)
+    if root.is_file():
+        root = root.parent
+    p = Path(path) if path is not None else root / "baseline_boxes.json"
+    if not p.is_file():
+        return []
+    raw = json.loads(p.read_text())
+    sizes: dict[str, tuple[int, int]] = {}
+    ann = root / "annotations.json"
+    if ann.is_file():
+        for b in json.loads(ann.read_text()).get("baselines", []):
+            if "width" in b and "height" in b:
+                sizes[b["file"]] = (int(b["height"]), int(b["width"]))
+    out = []
+    for e in raw.get("baselines", raw if isinstance(raw, list) else []):
+        size = sizes.get(e["file"])
+        if size is None and "width" in e and "height" in e:
+            size = (int(e["height"]), int(e["width"]))
+        out.append(
+            _Published(
+                str(e["method"]),
+                float(e["width_ratio"]),
+                Path(e["input"]).name,
+                list(e["boxes"]),
+                size,
+                e["file"],
+            )
+        )
+    return out
+
+
+# ----------------------------------------------------------------------------- methods
+
+
+def _image_size(path: Path) -> tuple[int, int]:
+    from PIL import Image
+
+    with Image.open(path) as im:
+        return int(im.size[1]), int(im.size[0])
