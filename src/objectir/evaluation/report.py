@@ -42,6 +42,13 @@ def _aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     objs = [e for r in scored for e in r["errors"]]
     ret = [x for r in scored for x in r["retention"] if not math.isnan(x)]
     secs = [r["seconds"] for r in records if r.get("failure") is None and r.get("seconds") is not None]
+    ok = [r for r in records if r.get("failure") is None]
+
+    def mean_of(key: str) -> float:
+        vals = [float(r[key]) for r in ok if r.get(key) is not None and not math.isnan(float(r[key]))]
+        return float(np.mean(vals)) if vals else math.nan
+
+    scales = [x for r in ok for x in r.get("object_scale", [])]
     return {
         "images": len(scored),
         "objects": len(objs),
@@ -49,6 +56,11 @@ def _aggregate(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
         "de_object": float(np.mean(objs)) if objs else math.nan,
         "lost": int(sum(r["lost"] for r in scored)),
         "retention": float(np.mean(ret)) if ret else math.nan,
+        "object_scale": float(np.mean(scales)) if scales else math.nan,
+        "stretch": mean_of("stretch"),
+        "stretch_max": mean_of("stretch_max"),
+        "bending": mean_of("bending"),
+        "lost_content": mean_of("lost_content"),
         "sec_median": float(statistics.median(secs)) if secs else math.nan,
         "sec_mean": float(np.mean(secs)) if secs else math.nan,
         "failures": sum(1 for r in records if r.get("failure") is not None),
@@ -185,6 +197,27 @@ class EvalReport:
             "",
             *self._matrix("retention", 3),
             "",
+            "## Object scale (linear: sqrt(mapped area / input area), mean over objects; 0 for a lost one)",
+            "",
+            *self._matrix("object_scale", 3),
+            "",
+            "## Cross-axis stretch (mean |log| of the local scale of the axis that should keep its size; "
+            "0 is ideal)",
+            "",
+            *self._matrix("stretch", 3),
+            "",
+            "## Worst cell's cross-axis stretch (per image, mean over images)",
+            "",
+            *self._matrix("stretch_max", 3),
+            "",
+            "## Line bending (mean deviation of mapped grid lines from straight, output pixels)",
+            "",
+            *self._matrix("bending", 2),
+            "",
+            "## Lost content (fraction of the input's area that no output pixel comes from)",
+            "",
+            *self._matrix("lost_content", 3),
+            "",
             f"## Seconds per image (median; {m.get('threads')} CPU thread(s), decode excluded)",
             "",
             *self._matrix("sec_median", 3, published=False),
@@ -247,6 +280,11 @@ SUMMARY_FIELDS = (
     "de_object",
     "lost",
     "retention",
+    "object_scale",
+    "stretch",
+    "stretch_max",
+    "bending",
+    "lost_content",
     "sec_median",
     "sec_mean",
     "failures",
@@ -287,6 +325,20 @@ def _checks(report_rows: list[dict[str, Any]], records: list[dict[str, Any]]) ->
         nominal = abs(1 - rw / rh)
         per_obj_ok = all(abs(e - whole_pixels(r)) < 1e-9 for r in recs for e in r["errors"])
         ok = per_obj_ok and abs(row["de_image"] - exact) < 1e-9
+        stretch = row.get("stretch", math.nan)
+        if not math.isnan(stretch):
+            checks.append(
+                {
+                    "name": f"zero_stretch_scl_{row['ratio_key']}",
+                    "value": stretch,
+                    "expected": 0.0,
+                    "ok": bool(stretch < 1e-9 and row.get("lost_content", 0.0) < 1e-9),
+                    "text": (
+                        f"SCL at {row['ratio_key']}: cross-axis stretch {stretch:.2e} and lost content "
+                        f"{row.get('lost_content', math.nan):.2e} (both 0 by construction)"
+                    ),
+                }
+            )
         checks.append(
             {
                 "name": f"scl_{row['ratio_key']}",

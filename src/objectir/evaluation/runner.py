@@ -11,10 +11,11 @@ import time
 from collections.abc import Callable, Sequence
 from typing import Any
 
+import numpy as np
 import torch
 
 from .data import Sample, _image_size, load_dataset, load_published
-from .measures import _score
+from .measures import _score, perceptual_measures, point_map_of
 from .methods import _LABELS, MethodOutput, _warm_up, available_methods, run_method
 from .report import EvalReport, _aggregate, _checks, _machine, _ratio_key
 
@@ -110,6 +111,9 @@ def evaluate(
                         rec.update(_score(s.boxes, out.boxes, in_size, out.size))
                     else:
                         rec.update(errors=[], retention=[], lost=0, boxes_out=[])
+                    rec.update(
+                        perceptual_measures(point_map_of(out), in_size, out.size, p, s.boxes, out.boxes)
+                    )
                     if on_output is not None:
                         on_output(m, _ratio_key(p), s, out)
                 except Exception as err:  # a failure is a result: counted, kept, never fatal
@@ -156,6 +160,10 @@ def evaluate(
                 )
             else:
                 rec.update(_score(s.boxes, e.boxes, img_size, e.out_size))
+                bo = np.array([[math.nan] * 4 if b is None else b for b in e.boxes], dtype=np.float64)
+                rec.update(
+                    perceptual_measures(None, img_size, e.out_size or img_size, (1.0, e.ratio), s.boxes, bo)
+                )
             records.append(rec)
             if rec["ratio_key"] not in [_ratio_key(p) for p in pairs]:
                 pairs.append((1.0, e.ratio))
