@@ -15,10 +15,12 @@ source mesh on the input mapped onto the rigid output mesh).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import math
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -29,6 +31,7 @@ from torch import Tensor, nn
 
 from ._checks import ShapeError, check_grid, check_size
 from ._convert import from_tensor, to_tensor
+from .axis import AxisConfig, solve_axis_mesh
 from .mesh import Mesh, repair_folds
 from .solver import SolverConfig, _snap_boundary, invert_mesh, solve_mesh
 from .warp import Warper, map_boxes
@@ -36,15 +39,60 @@ from .warp import Warper, map_boxes
 __all__ = ["METHODS", "RetargetResult", "Retargeter", "retarget", "target_size"]
 
 #: Methods :func:`retarget` accepts.
-METHODS = ("auto", "solver", "scale", "net", "net+refine")
+METHODS = ("auto", "axis", "solver", "scale", "net", "net+refine")
+
+
+_MODEL_LOCK = threading.Lock()
 
 
 @functools.lru_cache(maxsize=4)
-def _default_model(device: str = "cpu", dtype: torch.dtype = torch.float32) -> nn.Module:
-    """The shipped network (:data:`objectir.models.DEFAULT`), loaded once per device and dtype."""
+def _load_default_model(device: str, dtype: torch.dtype) -> nn.Module:
     from .models import DEFAULT
 
     return DEFAULT.build(device=device, dtype=dtype)
+
+
+def _default_model(device: str = "cpu", dtype: torch.dtype = torch.float32) -> nn.Module:
+    """The shipped network (:data:`objectir.models.DEFAULT`), loaded once per device and dtype.
+
+    Thread-safe: threads that ask at the same time wait for one load and share its model
+    (in eval mode, gradients off).
+    """
+    with _MODEL_LOCK:
+        return _load_default_model(device, dtype)
+
+
+@contextlib.contextmanager
+def _torch_threads(n: int | None) -> Iterator[None]:
+    """Run the block with ``n`` torch intra-op threads, then restore the calling thread's setting.
+
+    ``None`` (or ``0``) leaves torch alone. torch's setting belongs to the calling thread (and
+    seeds threads started meanwhile), so threads that share a :class:`Retargeter` each save and
+    restore their own.
+    """
+    if not n:
+        yield
+        return
+    before = torch.get_num_threads()
+    if before == n:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+@functools.lru_cache(maxsize=1)
+def _face_detector() -> Any:
+    """The face detector of the axis method (OpenCV's Haar cascade), or ``None`` without OpenCV."""
+    try:
+        from .detect.faces import FaceDetector
+
+        return FaceDetector(max_side=256, scale_factor=1.2, min_size=0.1)
+    except ImportError:
+        return None
 
 
 def _auto_uses_net() -> bool:
@@ -124,8 +172,16 @@ def target_size(
     return h2, w2
 
 
-def _as_boxes(boxes: Any, in_size: tuple[int, int], name: str = "boxes") -> Tensor:
-    """Validate user boxes: ``(N, 4)`` finite, ``x2 > x1``, ``y2 > y1``, inside the image."""
+def _as_boxes(
+    boxes: Any, in_size: tuple[int, int], name: str = "boxes", *, keep_graph: bool = False
+) -> Tensor:
+    """Validate user boxes: ``(N, 4)`` finite, ``x2 > x1``, ``y2 > y1``, inside the image.
+
+    Returns a float64 CPU tensor; with ``keep_graph`` a tensor that requires grad keeps its
+    autograd graph (checked on a detached copy)."""
+    if keep_graph and isinstance(boxes, Tensor) and boxes.requires_grad:
+        checked = _as_boxes(boxes, in_size, name)
+        return boxes.to(device="cpu", dtype=torch.float64).reshape(checked.shape)
     if isinstance(boxes, Tensor):
         t = boxes.detach().to(torch.float64).cpu()
     else:
@@ -226,7 +282,8 @@ def _antialias(image: Tensor, in_size: tuple[int, int], out_size: tuple[int, int
             views = [padded[:, :, :, i : i + out.shape[3]] for i in range(2 * r + 1)]
         acc = views[0] * k[0]
         for view, weight in zip(views[1:], k[1:], strict=True):
-            acc.add_(view, alpha=weight)
+            # in place only outside an autograd graph
+            acc = torch.add(acc, view, alpha=weight) if acc.requires_grad else acc.add_(view, alpha=weight)
         out = acc
     return out
 
@@ -283,6 +340,8 @@ class Retargeter(nn.Module):
         enlargement: str = "inverse",
         antialias: bool = True,
         solver_threads: int | None = 1,
+        axis: AxisConfig | None = None,
+        faces: bool = True,
     ) -> None:
         super().__init__()
         if model is not None and not isinstance(model, nn.Module):
@@ -300,6 +359,8 @@ class Retargeter(nn.Module):
         self.enlargement = enlargement
         self.antialias = antialias
         self.solver_threads = solver_threads
+        self.axis = axis or AxisConfig()
+        self.faces = bool(faces)
 
     @classmethod
     def from_pretrained(cls, name: Any = "default", **kwargs: Any) -> Retargeter:
@@ -366,6 +427,8 @@ class Retargeter(nn.Module):
             imp_small = F.interpolate(
                 importance.to(dt), (hw, ww), mode="bilinear", align_corners=False, antialias=True
             )
+        if method == "axis" or (method == "auto" and self.model is None):
+            return self._axis(image, small, work_boxes, imp_small, size, info)
         use_net = method in ("net", "net+refine") or (
             method == "auto" and (self.model is not None or (importance is None and _auto_uses_net()))
         )
@@ -408,6 +471,54 @@ class Retargeter(nn.Module):
             info,
         )
 
+    def _face_boxes(self, image: Tensor) -> list[Tensor]:
+        """Face boxes per item (input pixels), or none when ``faces`` is off or OpenCV is missing."""
+        if not self.faces:
+            return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
+        det = _face_detector()
+        if det is None:
+            return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
+        return [d.boxes.to(image) for d in det(image)]
+
+    def _axis(
+        self,
+        image: Tensor,
+        small: Tensor,
+        work_boxes: list[Tensor],
+        imp_small: Tensor | None,
+        size: tuple[int, int],
+        info: dict[str, Any],
+    ) -> tuple[Mesh, Mesh, dict[str, Any]]:
+        """The axis-aligned solver (:mod:`objectir.axis`) on every item, faces protected more."""
+        (h, w), (h2, w2) = image.shape[-2:], size
+        hw, ww = info["work_size"]
+        f = image.new_tensor([ww / w, hw / h, ww / w, hw / h])
+        faces = self._face_boxes(image)
+        info["faces"] = [fb.shape[0] for fb in faces]
+        sal = None
+        if self.axis.saliency > 0 and self.detector is not None:
+            from .detect import saliency_map
+
+            sal = saliency_map(small, size=128)
+        srcs, tgts, infos = [], [], []
+        for i in range(small.shape[0]):
+            bx = torch.cat([work_boxes[i].reshape(-1, 4), faces[i] * f])
+            labels = ["object"] * work_boxes[i].shape[0] + ["face"] * faces[i].shape[0]
+            s, t, inf = solve_axis_mesh(
+                small[i : i + 1],
+                bx,
+                info["work_out_size"],
+                self.axis,
+                labels=labels,
+                importance=None if imp_small is None else imp_small[i : i + 1],
+                saliency=None if sal is None else sal[i : i + 1],
+            )
+            srcs.append(s.scale_to(h, w))
+            tgts.append(t.scale_to(h2, w2))
+            infos.append(inf)
+        info.update(method="axis", axis=infos)
+        return Mesh.cat(srcs).to(image.dtype), Mesh.cat(tgts).to(image.dtype), info
+
     def _solve(
         self,
         small: Tensor,
@@ -425,10 +536,7 @@ class Retargeter(nn.Module):
         (h, w), (h2, w2) = in_size, size
         h2w, w2w = info["work_out_size"]
         srcs, tgts, infos = [], [], []
-        threads = torch.get_num_threads()
-        if self.solver_threads:
-            torch.set_num_threads(self.solver_threads)
-        try:
+        with _torch_threads(self.solver_threads):
             for i in range(small.shape[0]):
                 s, t, inf = solve_mesh(
                     small[i : i + 1],
@@ -443,8 +551,6 @@ class Retargeter(nn.Module):
                 srcs.append(s.scale_to(h, w))
                 tgts.append(t.scale_to(h2, w2))
                 infos.append(inf)
-        finally:
-            torch.set_num_threads(threads)
         info.update(method=name, solver=infos)
         return Mesh.cat(srcs).to(dt), Mesh.cat(tgts).to(dt), info
 
@@ -454,11 +560,10 @@ class Retargeter(nn.Module):
         n = max([bx.shape[0] for bx in boxes] + [0])
         param = next(iter(model.parameters()), None)
         mdt = param.dtype if param is not None and param.is_floating_point() else small.dtype
-        padded = small.new_zeros(small.shape[0], n, 4, dtype=mdt)
-        valid = torch.zeros(small.shape[0], n, dtype=torch.bool, device=small.device)
-        for i, bx in enumerate(boxes):
-            padded[i, : bx.shape[0]] = bx
-            valid[i, : bx.shape[0]] = True
+        # padded out of place, so boxes that require grad keep their graph
+        padded = torch.stack([F.pad(bx.to(mdt).reshape(-1, 4), (0, 0, 0, n - bx.shape[0])) for bx in boxes])
+        counts = torch.tensor([bx.shape[0] for bx in boxes], device=small.device)
+        valid = torch.arange(n, device=small.device)[None, :] < counts[:, None]
         motion = model(small.to(mdt), out_size, padded, valid)
         u, v = self.grid
         if not isinstance(motion, Tensor) or tuple(motion.shape) != (small.shape[0], u + 1, v + 1, 2):
@@ -501,18 +606,27 @@ class Retargeter(nn.Module):
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
         size = check_size(size, "size")
-        t0 = time.perf_counter()
-        if boxes is None:
-            boxes = self.find_boxes(image)
-        elif len(boxes) != image.shape[0]:
+        if boxes is not None and len(boxes) != image.shape[0]:
             raise ValueError(
                 f"boxes must hold one (N, 4) tensor per image: {image.shape[0]} expected, got {len(boxes)}"
             )
-        boxes = [torch.as_tensor(bx).to(image).reshape(-1, 4) for bx in boxes]
-        t1 = time.perf_counter()
-        imp = _as_importance(importance, image)
-        src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
-        t2 = time.perf_counter()
+        # detection and the mesh work at working resolution run on solver_threads (tiny tensors:
+        # one thread is fastest and does not stall when other processes keep the cores busy)
+        with _torch_threads(self.solver_threads):
+            t0 = time.perf_counter()
+            axis_default = self.detector == "default" and (
+                method == "axis" or (method == "auto" and self.model is None)
+            )
+            if boxes is None and axis_default:
+                # the axis method's default object source is its saliency map and faces, not boxes
+                boxes = [image.new_zeros(0, 4) for _ in range(image.shape[0])]
+            elif boxes is None:
+                boxes = self.find_boxes(image)
+            boxes = [torch.as_tensor(bx).to(image).reshape(-1, 4) for bx in boxes]
+            t1 = time.perf_counter()
+            imp = _as_importance(importance, image)
+            src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
+            t2 = time.perf_counter()
         warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size) if self.antialias else image
         out = self.warper(warp_in, src, tgt)
         assert isinstance(out, Tensor)
@@ -535,8 +649,14 @@ def retarget(
     retargeter: Retargeter | None = None,
     enlargement: str = "inverse",
     importance: Any = None,
+    grad: bool = False,
 ) -> Any:
     """Retarget an image to a new aspect ratio, keeping its objects' shapes.
+
+    This is the inference entry point: it runs under ``torch.no_grad()``. ``grad=True`` keeps
+    the autograd graph instead (for a torch image or boxes that require grad; see
+    "Gradients" in ``docs/retargeting.md``). In a model or a training pipeline use
+    :class:`Retargeter` or :class:`objectir.transforms.Retarget` directly.
 
     Args:
         image: numpy ``(H, W)``/``(H, W, C)`` uint8 or float in [0, 1], a PIL image, or a
@@ -560,6 +680,10 @@ def retarget(
         importance: optional soft importance map ``(H, W)`` (or ``(B, 1, H, W)``) in [0, 1] of
             what to protect besides the boxes, or ``"saliency"`` for the built-in saliency map.
             The solver weighs mesh edges by it (as one more object with its own scale).
+        grad: run without ``torch.no_grad()``: a torch result (and ``RetargetResult.tensor``,
+            ``mapped_boxes`` and the meshes) then carries the graph back to the image, to
+            boxes given as a tensor that requires grad, and to the parameters of the
+            retargeter's model. numpy and PIL results are detached copies.
 
     Returns:
         The retargeted image in the input's type, dtype and layout, exactly the requested
@@ -594,12 +718,12 @@ def retarget(
             for bx in boxes
         )
     ):
-        box_list = [_as_boxes(bx, (h, w), f"boxes[{i}]") for i, bx in enumerate(boxes)]
+        box_list = [_as_boxes(bx, (h, w), f"boxes[{i}]", keep_graph=grad) for i, bx in enumerate(boxes)]
     else:
-        one = _as_boxes(boxes, (h, w))
+        one = _as_boxes(boxes, (h, w), keep_graph=grad)
         box_list = [one] * tensor.shape[0]
     r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
-    with torch.no_grad():
+    with contextlib.nullcontext() if grad else torch.no_grad():
         res = r(tensor, out_size, box_list, method=method, importance=importance)
     out_img = from_tensor(res.tensor, spec)
     if not return_result:

@@ -1,0 +1,139 @@
+"""Tests for objectir.axis: the axis-aligned solver (per-column / per-row scales, bounded crop)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+from scipy.optimize import minimize
+
+import objectir
+from objectir.axis import AxisConfig, _qp, axis_importance, axis_scales, solve_axis_mesh
+from objectir.evaluation.measures import cross_axis_stretch, line_bending, mesh_point_map
+
+
+def _scene(h: int = 60, w: int = 90) -> torch.Tensor:
+    """A flat grey image with a textured square object at x in [30, 60)."""
+    g = torch.Generator().manual_seed(0)
+    img = torch.full((1, 3, h, w), 0.5)
+    img[..., 20:50, 30:60] = torch.rand(1, 3, 30, 30, generator=g)
+    return img
+
+
+class TestQP:
+    @pytest.mark.parametrize("seed", range(4))
+    @pytest.mark.parametrize(("total", "lo", "hi"), [(32.0, 0.15, 1.0), (96.0, 1.0, 4.0)])
+    def test_matches_a_general_solver(self, seed: int, total: float, lo: float, hi: float) -> None:
+        """The active-set solution has the optimum of a general constrained solver (SLSQP)."""
+        rng = np.random.default_rng(seed)
+        m = rng.random(64) * rng.choice([0.2, 5.0, 20.0], 64) + 0.1
+        c, e = _qp(m, total, lo, hi, 2.0)
+        assert c.sum() == pytest.approx(total) and c.min() >= lo - 1e-12 and c.max() <= hi + 1e-12
+
+        def f(x: np.ndarray) -> float:
+            return float(np.sum(m * (x - 1) ** 2) + 2.0 * np.sum(np.diff(x) ** 2))
+
+        ref = minimize(
+            f,
+            np.full(64, total / 64),
+            bounds=[(lo, hi)] * 64,
+            constraints=[{"type": "eq", "fun": lambda x: x.sum() - total}],
+            method="SLSQP",
+            options={"maxiter": 1000, "ftol": 1e-13},
+        )
+        assert e == pytest.approx(f(c)) and e <= ref.fun + 1e-7
+
+
+class TestAxisScales:
+    def test_resistant_cells_change_less(self) -> None:
+        """Cells with more resistance keep more of their size; the kept cells sum to ratio * N."""
+        res = np.array([0.2] * 8 + [10.0] * 8 + [0.2] * 8)
+        s, crop, _ = axis_scales(res, 0.6, AxisConfig(crop=0.0))
+        assert crop == (0, 0) and s.sum() == pytest.approx(0.6 * 24)
+        assert s[8:16].min() > 0.9 > s[:8].max()
+
+    def test_enlargement_never_shrinks(self) -> None:
+        """Enlarging keeps every scale >= 1, plain cells stretching most."""
+        res = np.array([0.2] * 8 + [10.0] * 8 + [0.2] * 8)
+        s, crop, _ = axis_scales(res, 1.5, AxisConfig())
+        assert crop == (0, 0) and s.min() >= 1.0 and s[:8].mean() > s[8:16].mean()
+
+    def test_crops_only_unimportant_margins(self) -> None:
+        """A plain margin is cropped (within the bound); a busy one is not."""
+        cfg = AxisConfig(crop=0.25)
+        plain_left = np.array([0.05] * 6 + [5.0] * 18)
+        _, (a, b), _ = axis_scales(plain_left, 0.5, cfg)
+        assert a > 0 and b == 0 and a + b <= 6
+        _, crop, _ = axis_scales(np.full(24, 5.0), 0.5, cfg)
+        assert crop == (0, 0)
+        _, crop0, _ = axis_scales(plain_left, 0.5, AxisConfig(crop=0.0))
+        assert crop0 == (0, 0)
+
+
+class TestAxisImportance:
+    def test_boxes_and_faces(self) -> None:
+        """Columns under a box resist more than the rest; a face box more than an object box."""
+        img = torch.full((1, 3, 40, 80), 0.5)
+        box = torch.tensor([[20.0, 5.0, 40.0, 15.0]])
+        cfg = AxisConfig(cells=8)
+        obj = axis_importance(img, box, 1, cfg, labels=["object"])
+        face = axis_importance(img, box, 1, cfg, labels=["face"])
+        assert obj[2] == pytest.approx(cfg.floor + cfg.box_weight) and obj[0] == pytest.approx(cfg.floor)
+        assert face[2] == pytest.approx(cfg.floor + cfg.face_weight)
+        rows = axis_importance(img, box, 0, cfg)  # rows: the box covers y in [5, 15)
+        assert rows[1] > rows[6]
+
+
+class TestSolveAxisMesh:
+    @pytest.mark.parametrize("ratio", [0.5, 0.75, 1.5])
+    def test_rows_kept_and_fold_free(self, ratio: float) -> None:
+        """A width change keeps every row (cross-axis stretch 0, straight lines), no folds."""
+        img = _scene()
+        w2 = round(90 * ratio)
+        src, tgt, _info = solve_axis_mesh(img, torch.zeros(0, 4), (60, w2))
+        assert tgt.size == (60, w2) and not bool(tgt.folded().any()) and not bool(src.folded().any())
+        assert torch.equal(src.vertices[..., 1], tgt.vertices[..., 1])
+        f = mesh_point_map(src, tgt)
+        assert cross_axis_stretch(f, (60, 90), (1.0, ratio))[0] == pytest.approx(0.0, abs=1e-9)
+        assert line_bending(f, (60, 90), (1.0, ratio)) == pytest.approx(0.0, abs=1e-6)
+
+    def test_object_kept_when_it_fits(self) -> None:
+        """A textured object that fits keeps (nearly) its width; the plain background gives way."""
+        src, tgt, _ = solve_axis_mesh(_scene(), torch.tensor([[30.0, 20.0, 60.0, 50.0]]), (60, 54))
+        box = objectir.map_boxes(torch.tensor([[30.0, 20.0, 60.0, 50.0]], dtype=torch.float64), src, tgt)[0]
+        assert float(box[2] - box[0]) > 0.9 * 30 and float(box[3] - box[1]) == pytest.approx(30.0)
+
+    def test_height_and_two_axis(self) -> None:
+        """Height changes move rows only; two-axis changes move both, exactly to the output size."""
+        img = _scene()
+        src, tgt, _ = solve_axis_mesh(img, torch.zeros(0, 4), (30, 90))
+        assert torch.equal(src.vertices[..., 0], tgt.vertices[..., 0]) and tgt.size == (30, 90)
+        src, tgt, _ = solve_axis_mesh(img, torch.zeros(0, 4), (45, 60))
+        assert tgt.size == (45, 60) and float(tgt.vertices[..., 0].max()) == 60.0
+        assert float(tgt.vertices[..., 1].max()) == 45.0
+
+    def test_deterministic(self) -> None:
+        """The same input gives bit-identical meshes."""
+        a = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))
+        b = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))
+        assert torch.equal(a[0].vertices, b[0].vertices) and torch.equal(a[1].vertices, b[1].vertices)
+
+
+class TestRetargetAxis:
+    @pytest.mark.parametrize("ratio", [0.5, 1.5, (0.5, 1.0), (1.25, 0.75)])
+    def test_default_is_axis(self, ratio: object) -> None:
+        """retarget() runs the axis method by default: exact size, every pixel filled."""
+        img = (np.random.default_rng(0).random((60, 90, 3)) * 255).astype(np.uint8)
+        res = objectir.retarget(img, ratio, return_result=True)
+        h2, w2 = objectir.target_size((60, 90), ratio)
+        assert res.method == "axis" and res.image.shape == (h2, w2, 3)
+        assert bool(torch.isfinite(res.tensor).all())
+        assert not bool(res.target_mesh.folded().any())
+
+    def test_given_boxes_are_protected(self) -> None:
+        """With boxes the default keeps the boxed object wider than plain scaling would."""
+        img = (_scene()[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+        img[:, :, :] = 128
+        res = objectir.retarget(img, 0.5, boxes=[[30, 20, 60, 50]], return_result=True)
+        (box,) = res.mapped_boxes[0].tolist()
+        assert box[2] - box[0] > 0.75 * 30
