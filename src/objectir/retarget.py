@@ -631,7 +631,11 @@ class Retargeter(nn.Module):
         out = self.warper(warp_in, src, tgt)
         assert isinstance(out, Tensor)
         t3 = time.perf_counter()
-        mapped = [map_boxes(bx, src[i], tgt[i]) if bx.shape[0] else bx.clone() for i, bx in enumerate(boxes)]
+        lim = image.new_tensor([size[1], size[0], size[1], size[0]])
+        mapped = [
+            torch.minimum(map_boxes(bx, src[i], tgt[i]).clamp(min=0), lim) if bx.shape[0] else bx.clone()
+            for i, bx in enumerate(boxes)
+        ]
         info.update(time_detect=t1 - t0, time_mesh=t2 - t1, time_warp=t3 - t2)
         return RetargetResult(out, out, src, tgt, boxes, mapped, size, str(info.get("method")), info)
 

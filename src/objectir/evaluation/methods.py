@@ -13,6 +13,10 @@ import numpy as np
 import torch
 
 _LABELS = {
+    "auto": "objectir default (auto), annotated boxes",
+    "auto+det": "objectir default (auto)",
+    "axis": "objectir axis-aligned",
+    "axis+det": "objectir axis-aligned, own detection",
     "solver": "Object-IR solver",
     "solver+det": "Object-IR solver, detected boxes",
     "net": "Object-IR net",
@@ -21,10 +25,11 @@ _LABELS = {
     "net+refine+det": "Object-IR net+refine, detected boxes",
     "scale": "SCL (scaling)",
     "crop": "CR (centre crop)",
-    "sc": "SC (seam carving)",
+    "sc": "SC (seam carving, seam-carving package)",
+    "lqr": "SC (seam carving, liblqr as in ImageMagick/GIMP)",
 }
-_OBJECTIR = ("solver", "net", "net+refine")
-_BASELINES = ("scale", "crop", "sc")
+_OBJECTIR = ("auto", "axis", "solver", "net", "net+refine")
+_BASELINES = ("scale", "crop", "sc", "lqr")
 
 
 @dataclass
@@ -91,6 +96,9 @@ def available_methods() -> dict[str, str | None]:
         out["sc"] = None
     except ImportError as err:
         out["sc"] = str(err)
+    from ..baselines import lqr_available
+
+    out["lqr"] = lqr_available()
     return out
 
 
@@ -125,7 +133,12 @@ def run_method(
     if method in _BASELINES:
         from .. import baselines
 
-        fn = {"scale": baselines.scale, "crop": baselines.crop, "sc": baselines.seam_carve}[method]
+        fn = {
+            "scale": baselines.scale,
+            "crop": baselines.crop,
+            "sc": baselines.seam_carve,
+            "lqr": baselines.liquid_rescale,
+        }[method]
         t0 = time.perf_counter()
         res = fn(image, ratio=pair)
         seconds = time.perf_counter() - t0
@@ -151,6 +164,9 @@ def run_method(
     if boxes.shape[0]:
         mapped_t = map_boxes(torch.as_tensor(boxes, dtype=torch.float64), res.source_mesh, res.target_mesh)
         mapped = mapped_t.detach().cpu().numpy().reshape(-1, 4)
+        # a method that crops leaves parts of boxes outside the output: clip (zero width: vanished)
+        h2, w2 = res.size
+        mapped = np.clip(mapped, 0.0, np.array([w2, h2, w2, h2], dtype=np.float64))
     else:
         mapped = boxes.copy()
     extra = {"source_mesh": res.source_mesh, "target_mesh": res.target_mesh, "used_boxes": res.boxes[0]}
