@@ -19,7 +19,7 @@ __all__ = ["IMAGE_SUFFIXES", "load_boxes_file", "main"]
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 
 # subcommand modules that provide register(subparsers); missing ones are skipped
-_PLUGINS = ("objectir.evaluation", "objectir.train")
+_PLUGINS = ("objectir.evaluation", "objectir.evaluation.study", "objectir.train")
 
 
 def _parse_size(text: str) -> tuple[int, int]:
