@@ -27,7 +27,8 @@ Convention:
 The package's modules: :mod:`~objectir.evaluation.data` (datasets, published results),
 :mod:`~objectir.evaluation.methods` (what runs), :mod:`~objectir.evaluation.measures` (scores of
 one output), :mod:`~objectir.evaluation.runner` (:func:`evaluate`), :mod:`~objectir.evaluation.report`
-(:class:`EvalReport`) and :mod:`~objectir.evaluation.cli` (``objectir eval``).
+(:class:`EvalReport`), :mod:`~objectir.evaluation.study` (the blind pairwise study kit,
+``objectir study``) and :mod:`~objectir.evaluation.cli` (``objectir eval``).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from .data import Sample, load_dataset, load_published
 from .methods import MethodOutput, available_methods, run_method
 from .report import RESULT_FILES, SUMMARY_FIELDS, EvalReport
 from .runner import DEFAULT_RATIOS, evaluate
+from .study import make_study, score_study
 
 __all__ = [
     "DEFAULT_RATIOS",
@@ -49,6 +51,8 @@ __all__ = [
     "evaluate",
     "load_dataset",
     "load_published",
+    "make_study",
     "register",
     "run_method",
+    "score_study",
 ]
