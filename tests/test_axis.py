@@ -137,3 +137,26 @@ class TestRetargetAxis:
         res = objectir.retarget(img, 0.5, boxes=[[30, 20, 60, 50]], return_result=True)
         (box,) = res.mapped_boxes[0].tolist()
         assert box[2] - box[0] > 0.75 * 30
+
+
+class TestNetworkFallback:
+    def test_other_grid_falls_back_to_solver(self) -> None:
+        """A grid the shipped network was not trained for runs the solver, with a warning."""
+        r = objectir.Retargeter.from_pretrained(grid=(4, 4), detector=None)
+        with pytest.warns(UserWarning, match="grid"):
+            res = r(
+                torch.rand(1, 3, 40, 60),
+                (40, 30),
+                boxes=[torch.tensor([[10.0, 10.0, 30.0, 30.0]])],
+                method="net",
+            )
+        assert res.method == "solver" and res.tensor.shape == (1, 3, 40, 30)
+
+    def test_importance_falls_back_to_solver(self) -> None:
+        """An importance map with method='net' runs the solver (which reads it), with a warning."""
+        img = torch.rand(1, 3, 40, 60)
+        with pytest.warns(UserWarning, match="importance"):
+            res = objectir.retarget(
+                img, 0.5, boxes=[], method="net", importance=torch.ones(40, 60) * 0.5, return_result=True
+            )
+        assert res.method == "solver"

@@ -90,7 +90,7 @@ def _face_detector() -> Any:
     try:
         from .detect.faces import FaceDetector
 
-        return FaceDetector(max_side=256, scale_factor=1.2, min_size=0.1)
+        return FaceDetector(max_side=256, scale_factor=1.2, min_size=0.1, expand=1.3)
     except ImportError:
         return None
 
@@ -435,6 +435,15 @@ class Retargeter(nn.Module):
         if not use_net:
             return self._solve(small, work_boxes, imp_small, (h, w), size, info, dt)
         model = self.model if self.model is not None else _default_model(str(dev), torch.float32)
+        net_grid = getattr(model, "grid", None)
+        why = None
+        if net_grid is not None and tuple(net_grid) != tuple(self.grid):
+            why = f"the network was trained for grid={tuple(net_grid)}, not grid={tuple(self.grid)}"
+        elif imp_small is not None and method != "net+refine":
+            why = "the network does not read importance maps"
+        if why is not None:
+            warnings.warn(f"method={method!r}: {why}; running the per-image solver instead", stacklevel=3)
+            return self._solve(small, work_boxes, imp_small, (h, w), size, info, dt)
         motion = self._run_model(model, small, (h2w, w2w), work_boxes)
         rigid_out = Mesh.rigid(h2w, w2w, self.grid, batch=b, device=dev, dtype=dt)
         m_f = rigid_out.deform(motion.to(dt))
