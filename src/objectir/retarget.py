@@ -18,8 +18,10 @@ from __future__ import annotations
 import contextlib
 import functools
 import math
+import numbers
 import threading
 import time
+import warnings
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass, field
 from typing import Any
