@@ -326,3 +326,217 @@ class TestAntialias:
         img = torch.rand(1, 3, 20, 20)
         assert torch.equal(_antialias(img, (20, 20), (20, 40)), img)
         assert torch.equal(_antialias(img, (20, 20), (19, 18)), img)
+
+
+class _TinyNet(nn.Module):
+    """A differentiable toy mesh model: motion linear in the boxes and the image mean."""
+
+    def __init__(self, grid: tuple[int, int] = (2, 2), dtype: torch.dtype = torch.float64) -> None:
+        super().__init__()
+        u, v = grid
+        self.shape = (u + 1, v + 1, 2)
+        self.lin = nn.Linear(5, (u + 1) * (v + 1) * 2, dtype=dtype)
+        with torch.no_grad():
+            gen = torch.Generator().manual_seed(0)
+            self.lin.weight.copy_(torch.randn(self.lin.weight.shape, generator=gen) * 0.05)
+            self.lin.bias.zero_()
+        self.threads: list[int] = []
+
+    def forward(self, image, out_size, boxes, valid):
+        self.threads.append(torch.get_num_threads())
+        h, w = image.shape[-2:]
+        rel = (boxes * valid[..., None]).sum(1) / boxes.new_tensor([w, h, w, h])
+        feat = torch.cat([rel, image.mean((1, 2, 3))[:, None]], 1)
+        return self.lin(feat).view(image.shape[0], *self.shape)
+
+
+class TestGradients:
+    """Retargeter is differentiable end to end: image, model parameters and float boxes."""
+
+    @staticmethod
+    def _setup():
+        img = torch.rand(1, 1, 8, 12, generator=torch.Generator().manual_seed(1), dtype=torch.float64)
+        boxes = torch.tensor([[2.3, 1.7, 6.9, 5.6]], dtype=torch.float64)
+        net = _TinyNet()
+        r = Retargeter(net, grid=(2, 2), detector=None, work_area=96)
+        return img, boxes, net, r
+
+    def test_gradcheck_image_and_boxes(self) -> None:
+        """float64 gradcheck of the output image and mapped boxes w.r.t. the image and the boxes."""
+        img, boxes, _, r = self._setup()
+
+        def fn(x, b):
+            res = r(x, (8, 7), [b])
+            return res.tensor, res.mapped_boxes[0]
+
+        assert torch.autograd.gradcheck(fn, (img.requires_grad_(), boxes.requires_grad_()), atol=1e-5)
+
+    def test_gradcheck_model_parameters(self) -> None:
+        """float64 gradcheck of the output w.r.t. the model's weight (through torch.func.functional_call)."""
+        img, boxes, net, r = self._setup()
+        weight = net.lin.weight.detach().clone().requires_grad_()
+
+        def fn(wt):
+            return torch.func.functional_call(r, {"model.lin.weight": wt}, (img, (8, 7), [boxes])).tensor
+
+        assert torch.autograd.gradcheck(fn, (weight,), atol=1e-5)
+
+    def test_backward_reaches_everything(self) -> None:
+        """One backward gives non-zero gradients to the image, the boxes and every model parameter."""
+        img, boxes, net, r = self._setup()
+        img.requires_grad_()
+        boxes.requires_grad_()
+        res = r(img, (8, 7), [boxes])
+        (res.tensor.sum() + res.mapped_boxes[0].sum()).backward()
+        for g in (img.grad, boxes.grad, net.lin.weight.grad, net.lin.bias.grad):
+            assert g is not None and bool(torch.isfinite(g).all()) and float(g.abs().sum()) > 0
+
+    @pytest.mark.parametrize("size", [(60, 40), (60, 120)])
+    def test_shipped_net_with_grad_boxes(self, size) -> None:
+        """The shipped network's path (boundary snapping, padding) works with boxes that require grad."""
+        img = torch.rand(1, 3, 60, 80, requires_grad=True)
+        boxes = torch.tensor([[10.0, 12.0, 30.0, 40.0]], requires_grad=True)
+        res = Retargeter(detector=None)(img, size, [boxes], method="net")
+        (res.mapped_boxes[0].sum() + res.tensor.mean()).backward()
+        assert boxes.grad is not None and float(boxes.grad.abs().sum()) > 0
+        assert img.grad is not None and float(img.grad.abs().sum()) > 0
+
+    def test_retarget_is_inference_by_default(self) -> None:
+        """retarget() runs under no_grad: the result carries no graph even for an input that requires grad."""
+        img, boxes, _, r = self._setup()
+        out = retarget(img.requires_grad_(), size=(8, 7), boxes=boxes, retargeter=r)
+        assert not out.requires_grad
+
+    def test_retarget_grad_keeps_graph(self) -> None:
+        """retarget(..., grad=True) returns a tensor with a graph to the image and tensor boxes."""
+        img, boxes, _, r = self._setup()
+        img.requires_grad_()
+        boxes.requires_grad_()
+        res = retarget(img, size=(8, 7), boxes=boxes, retargeter=r, grad=True, return_result=True)
+        assert res.image.requires_grad and res.tensor.requires_grad
+        (res.image.sum() + res.mapped_boxes[0].sum()).backward()
+        assert float(img.grad.abs().sum()) > 0 and float(boxes.grad.abs().sum()) > 0
+
+    def test_retarget_grad_still_checks_boxes(self) -> None:
+        """Boxes that require grad are validated like any others."""
+        img, _, _, r = self._setup()
+        bad = torch.tensor([[5.0, 1.0, 2.0, 4.0]], dtype=torch.float64, requires_grad=True)
+        with pytest.raises(ValueError, match="x2 > x1"):
+            retarget(img, size=(8, 7), boxes=bad, retargeter=r, grad=True)
+
+    def test_snap_boundary_out_of_place(self) -> None:
+        """_snap_boundary does not modify its input and passes gradients to interior coordinates only."""
+        from objectir.solver import _snap_boundary
+
+        v = (Mesh_rigid := objectir.Mesh.rigid(8, 8, grid=(2, 2), dtype=torch.float64)).vertices.clone()
+        v = (v + 0.5).requires_grad_()
+        before = v.detach().clone()
+        out = _snap_boundary(v, Mesh_rigid.size)
+        assert torch.equal(v.detach(), before)
+        assert out[0, 0, :, 1].tolist() == [0.0] * 3 and out[0, :, -1, 0].tolist() == [8.0] * 3
+        out.sum().backward()
+        assert v.grad[0, 1, 1].tolist() == [1.0, 1.0]  # interior vertex: both coordinates free
+        assert v.grad[0, 0, 1].tolist() == [1.0, 0.0]  # top row: x free, y snapped
+        assert v.grad[0, 2, 2].tolist() == [0.0, 0.0]  # corner: both snapped
+
+
+class TestThreads:
+    """Detection and the mesh work run on solver_threads; the caller's setting comes back."""
+
+    def test_model_and_detector_run_on_one_thread(self) -> None:
+        """A plugged model and a callable detector see 1 torch thread; afterwards the setting is back."""
+        seen: list[int] = []
+
+        def detector(image):
+            seen.append(torch.get_num_threads())
+            return [[2.0, 2.0, 6.0, 5.0]]
+
+        net = _TinyNet()
+        r = Retargeter(net, grid=(2, 2), detector=detector, work_area=96)
+        before = torch.get_num_threads()
+        torch.set_num_threads(2)
+        try:
+            r(torch.rand(1, 1, 8, 12, dtype=torch.float64), (8, 7))
+            assert seen == [1] and net.threads == [1]
+            assert torch.get_num_threads() == 2
+        finally:
+            torch.set_num_threads(before)
+
+    def test_none_leaves_threads_alone(self) -> None:
+        """solver_threads=None runs the model on the caller's setting."""
+        net = _TinyNet()
+        r = Retargeter(net, grid=(2, 2), detector=None, work_area=96, solver_threads=None)
+        before = torch.get_num_threads()
+        torch.set_num_threads(2)
+        try:
+            r(torch.rand(1, 1, 8, 12, dtype=torch.float64), (8, 7), [torch.zeros(0, 4)])
+            assert net.threads == [2]
+        finally:
+            torch.set_num_threads(before)
+
+    def test_shared_retargeter_across_threads(self) -> None:
+        """Four threads sharing one Retargeter all finish, and the caller's thread setting survives."""
+        import threading
+
+        r = Retargeter(detector=None)
+        img = torch.rand(1, 3, 60, 80)
+        boxes = [torch.tensor([[10.0, 12.0, 30.0, 40.0]])]
+        before = torch.get_num_threads()
+        results: list[tuple[int, ...]] = []
+        errors: list[BaseException] = []
+
+        def work() -> None:
+            try:
+                for method in ("net", "solver"):
+                    results.append(tuple(r(img, (60, 40), boxes, method=method).tensor.shape))
+            except BaseException as e:  # pragma: no cover - reported below
+                errors.append(e)
+
+        threads = [threading.Thread(target=work) for _ in range(4)]
+        for t in threads:
+            t.start()
+        for t in threads:
+            t.join()
+        assert not errors and results == [(1, 3, 60, 40)] * 8
+        assert torch.get_num_threads() == before
+        fresh: list[int] = []
+        t = threading.Thread(target=lambda: fresh.append(torch.get_num_threads()))
+        t.start()
+        t.join()
+        assert fresh == [before]
+
+    def test_default_model_loaded_once(self, monkeypatch) -> None:
+        """Four threads asking for the shipped network at once build it once and share it."""
+        import threading
+        import time
+
+        from objectir.models import Weights
+        from objectir.retarget import _default_model, _load_default_model
+
+        builds: list[int] = []
+        real_build = Weights.build
+
+        def slow_build(self, **kwargs):
+            builds.append(1)
+            time.sleep(0.3)  # wide enough for every thread to miss the cache without the lock
+            return real_build(self, **kwargs)
+
+        monkeypatch.setattr(Weights, "build", slow_build)
+        _load_default_model.cache_clear()
+        try:
+            barrier = threading.Barrier(4)
+            models: list[nn.Module] = []
+
+            def work() -> None:
+                barrier.wait()
+                models.append(_default_model("cpu", torch.float32))
+
+            threads = [threading.Thread(target=work) for _ in range(4)]
+            for t in threads:
+                t.start()
+            for t in threads:
+                t.join()
+        finally:
+            _load_default_model.cache_clear()
+        assert len(builds) == 1
+        assert len(models) == 4 and all(m is models[0] for m in models)

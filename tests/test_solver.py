@@ -156,3 +156,45 @@ class TestInvertMesh:
         # the inverse vertices land exactly on the rigid output vertices
         v = map_points(inv.vertices.reshape(-1, 2), inv, rout)
         assert torch.allclose(v, rout.vertices.reshape(-1, 2), atol=1e-3)
+
+
+class TestAdam:
+    """The solver's hand-written Adam step (no torch.optim, so no torch._dynamo import)."""
+
+    @pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+    def test_matches_torch_adam(self, dtype) -> None:
+        """Twelve steps on a quadratic give exactly what torch.optim.Adam gives."""
+        from objectir.solver import _Adam
+
+        g = torch.Generator().manual_seed(0)
+        start = torch.randn(1, 5, 5, 2, generator=g, dtype=dtype)
+        target = torch.randn(1, 5, 5, 2, generator=g, dtype=dtype)
+        ours = start.clone().requires_grad_()
+        ref = start.clone().requires_grad_()
+        adam, opt = _Adam(ours, 0.02), torch.optim.Adam([ref], lr=0.02)
+        for _ in range(12):
+            for p in (ours, ref):
+                p.grad = None
+                ((p - target) ** 2 * torch.arange(50, dtype=dtype).view(1, 5, 5, 2)).sum().backward()
+            adam.step()
+            opt.step()
+        torch.testing.assert_close(ours, ref, rtol=0, atol=0)
+
+    def test_solver_does_not_import_dynamo(self) -> None:
+        """A fresh process runs the solver (with refinement) and the shipped network without torch._dynamo."""
+        import subprocess
+        import sys
+
+        code = (
+            "import sys, torch, objectir\n"
+            "img = torch.rand(1, 3, 40, 60)\n"
+            "b = [torch.tensor([[10.0, 8.0, 30.0, 32.0]])]\n"
+            "r = objectir.Retargeter(detector=None)\n"
+            "res = r(img, (40, 30), b, method='solver')\n"
+            "assert res.info['solver'][0]['steps'] > 0\n"
+            "r(img, (40, 30), b, method='net')\n"
+            "print('torch._dynamo' in sys.modules)\n"
+        )
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+        assert done.returncode == 0, done.stderr
+        assert done.stdout.strip() == "False"

@@ -242,16 +242,20 @@ def least_squares_mesh(
 
 
 def _snap_boundary(vertices: Tensor, size: tuple[int, int]) -> Tensor:
-    """Put boundary vertices exactly on the rectangle ``[0, w] x [0, h]``."""
+    """Put boundary vertices exactly on the rectangle ``[0, w] x [0, h]`` (and clamp the rest into it).
+
+    Out of place, so it can sit inside an autograd graph: the gradient flows to every
+    coordinate that is not snapped or clamped.
+    """
     h, w = size
-    v = vertices.clone()
-    v[:, 0, :, 1] = 0.0
-    v[:, -1, :, 1] = float(h)
-    v[:, :, 0, 0] = 0.0
-    v[:, :, -1, 0] = float(w)
-    v[..., 0] = v[..., 0].clamp(0, w)
-    v[..., 1] = v[..., 1].clamp(0, h)
-    return v
+    r, c = vertices.shape[1], vertices.shape[2]
+    rows = torch.arange(r, device=vertices.device)[:, None]  # (U+1, 1)
+    cols = torch.arange(c, device=vertices.device)[None, :]  # (1, V+1)
+    x = vertices[..., 0].clamp(0, w)
+    y = vertices[..., 1].clamp(0, h)
+    x = torch.where(cols == 0, 0.0, torch.where(cols == c - 1, float(w), x))
+    y = torch.where(rows == 0, 0.0, torch.where(rows == r - 1, float(h), y))
+    return torch.stack([x, y], -1)
 
 
 def _ls_energy(
@@ -397,6 +401,35 @@ def solve_mesh(
     return rigid_in, free, info
 
 
+class _Adam:
+    """Adam on one tensor, the update of ``torch.optim.Adam`` (defaults, single-tensor path).
+
+    Hand-written because constructing a ``torch.optim`` optimiser imports ``torch._dynamo``
+    (about a second on a small CPU), which the solver's first call would otherwise pay.
+    """
+
+    def __init__(
+        self, param: Tensor, lr: float, betas: tuple[float, float] = (0.9, 0.999), eps: float = 1e-8
+    ) -> None:
+        self.param, self.lr, self.betas, self.eps = param, lr, betas, eps
+        self.exp_avg = torch.zeros_like(param, memory_format=torch.preserve_format)
+        self.exp_avg_sq = torch.zeros_like(param, memory_format=torch.preserve_format)
+        self.t = 0
+
+    @torch.no_grad()
+    def step(self) -> None:
+        grad = self.param.grad
+        if grad is None:
+            return
+        b1, b2 = self.betas
+        self.t += 1
+        self.exp_avg.lerp_(grad, 1 - b1)
+        self.exp_avg_sq.mul_(b2).addcmul_(grad, grad, value=1 - b2)
+        step_size = self.lr / (1 - b1**self.t)
+        denom = (self.exp_avg_sq.sqrt() / math.sqrt(1 - b2**self.t)).add_(self.eps)
+        self.param.addcdiv_(self.exp_avg, denom, value=-step_size)
+
+
 @torch.enable_grad()
 def _refine(
     img: Tensor,
@@ -415,12 +448,12 @@ def _refine(
     (h2, w2), (u, v) = free.size, free.grid
     ref_area = (h2 / u) * (w2 / v)  # signed_quad_areas of a rigid quad (twice a corner triangle)
     param = free.vertices.detach().clone().requires_grad_(True)
-    opt = torch.optim.Adam([param], lr=cfg.lr)
+    adam = _Adam(param, cfg.lr)
     best, best_v, stall = math.inf, param.detach().clone(), 0
     valid = torch.ones(1, boxes.shape[0], dtype=torch.bool, device=img.device)
     sig = sigma.detach()
     for step in range(cfg.steps):
-        opt.zero_grad(set_to_none=True)
+        param.grad = None
         cur = Mesh(param, (h2, w2))
         total = cfg.lambda_r * _ls_energy(cur, cov_u, cov_v, sig, rigid_in, cfg)
         total = total + cfg.lambda_b * boundary_loss(cur)
@@ -438,7 +471,7 @@ def _refine(
             if stall >= cfg.patience:
                 break
         total.backward()
-        opt.step()
+        adam.step()
         with torch.no_grad():  # keep the output rectangle exact
             param.copy_(_snap_boundary(param, (h2, w2)))
         info["steps"] = step + 1
