@@ -14,11 +14,13 @@ from hypothesis import strategies as st
 from objectir._checks import ShapeError
 from objectir.losses import (
     BoundaryLoss,
+    FoldLoss,
     GeometricLoss,
     ObjectIRLoss,
     ObjectLoss,
     boundary_loss,
     edge_weights,
+    fold_loss,
     geometric_loss,
     object_loss,
 )
@@ -842,3 +844,115 @@ class TestObjectIRLoss:
             ObjectIRLoss()(img, torch.zeros(3, 0, 4, dtype=F64), None, m_in, m_out.vertices)
         with pytest.raises(ShapeError, match="image"):
             ObjectIRLoss()(img[0], torch.zeros(3, 0, 4, dtype=F64), None, m_in, m_out)
+
+
+class TestFoldLoss:
+    def test_rigid_and_scaled_are_zero(self):
+        """A rigid mesh, and the plain scaling of one (rigid on its own size), cost exactly 0."""
+        assert fold_loss(Mesh.rigid(16, 24, grid=(4, 6))).item() == 0.0
+        assert fold_loss(Mesh.rigid(16, 24, grid=(4, 6)).scale_to(16, 6)).item() == 0.0
+
+    def test_fold_free_deformation_is_zero(self):
+        """A deformed but fold-free mesh whose corner triangles keep > min_area of their area costs 0."""
+        m = Mesh.rigid(16, 16, grid=(4, 4), dtype=F64)
+        moved = _move(m, 2, 2, 1.5, -1.0)  # a cell is 4 px: the centre vertex moves well within it
+        assert not bool(moved.folded().any())
+        assert fold_loss(moved).item() == 0.0
+
+    def test_fold_is_positive(self):
+        """Pushing a vertex past its neighbour folds quads and gives a positive loss."""
+        m = Mesh.rigid(16, 16, grid=(4, 4), dtype=F64)
+        bad = _move(m, 2, 2, 5.0, 0.0)  # the centre vertex (x = 8) moved past its neighbour at x = 12
+        assert bool(bad.folded().any()) and fold_loss(bad).item() > 0
+
+    def test_value_by_hand(self):
+        """One flattened corner triangle of relative area a pays (min_area - a)^2."""
+        m = Mesh.rigid(10, 10, grid=(1, 1), dtype=F64)
+        # top-right corner moved left by 9.5 px: triangles at TL, TR and BR shrink
+        moved = _move(m, 0, 1, -9.5, 0.0)
+        rel = moved.signed_areas() / 100.0  # rigid quad: twice a corner triangle = 10 * 10
+        expected = torch.relu(0.2 - rel).square().sum()
+        torch.testing.assert_close(fold_loss(moved, min_area=0.2), expected)
+        assert expected.item() > 0
+
+    def test_min_area_threshold(self):
+        """A quad flattened to 30% of its area costs nothing at min_area=0.25 and something at 0.35."""
+        m = Mesh.rigid(10, 10, grid=(1, 1), dtype=F64)
+        moved = _move(_move(m, 0, 1, -7.0, 0.0), 1, 1, -7.0, 0.0)  # right side at x = 3: a = 0.3
+        assert fold_loss(moved, min_area=0.25).item() == 0.0
+        assert fold_loss(moved, min_area=0.35).item() == pytest.approx(4 * 0.05**2)
+
+    def test_reductions(self):
+        """sum: per image then batch mean; mean divides by 4 U V; none gives (B,)."""
+        m = Mesh.rigid(8, 8, grid=(2, 2), dtype=F64, batch=2)
+        motion = torch.zeros(2, 3, 3, 2, dtype=F64)
+        motion[0, 1, 1, 0] = 6.0
+        moved = m.deform(motion)
+        per = fold_loss(moved, reduction="none")
+        assert per.shape == (2,) and per[0].item() > 0 and per[1].item() == 0.0
+        assert fold_loss(moved).item() == pytest.approx(per.mean().item())
+        assert fold_loss(moved, reduction="mean").item() == pytest.approx(per.mean().item() / 16)
+
+    def test_gradcheck(self):
+        """float64 gradcheck w.r.t. the vertices of a folded mesh."""
+        m = Mesh.rigid(12, 10, grid=(3, 2), dtype=F64)
+        verts = (m.vertices + torch.randn(1, 4, 3, 2, generator=_gen(), dtype=F64) * 3).requires_grad_()
+        assert fold_loss(Mesh(verts.detach(), m.size)).item() > 0
+        assert torch.autograd.gradcheck(lambda x: fold_loss(Mesh(x, m.size), min_area=0.1), (verts,))
+
+    def test_gradient_unfolds(self):
+        """Gradient descent on the fold loss alone unfolds a folded mesh."""
+        m = Mesh.rigid(16, 16, grid=(4, 4), dtype=F64)
+        verts = _move(m, 2, 2, 5.0, 0.0).vertices.clone().requires_grad_()
+        for _ in range(200):
+            loss = fold_loss(Mesh(verts, m.size))
+            (g,) = torch.autograd.grad(loss, verts)
+            with torch.no_grad():
+                verts -= 2.0 * g
+        assert not bool(Mesh(verts.detach(), m.size).folded().any())
+
+    @HYPOTHESIS
+    @given(seed=st.integers(0, 10_000), amp=st.floats(0.0, 1.5), min_area=st.floats(0.01, 0.9))
+    def test_zero_exactly_above_min_area(self, seed, amp, min_area):
+        """For random deformations the loss is 0 exactly when every relative corner area is >= min_area."""
+        m = Mesh.rigid(12, 18, grid=(3, 3), dtype=F64)
+        moved = m.deform(torch.randn(1, 4, 4, 2, generator=_gen(seed), dtype=F64) * amp * 6)
+        rel = moved.signed_areas() / (4.0 * 6.0)
+        assert (fold_loss(moved, min_area=min_area).item() == 0.0) == bool((rel >= min_area).all())
+
+    @pytest.mark.parametrize(
+        ("kwargs", "exc", "match"),
+        [
+            ({"mesh": torch.zeros(1, 3, 3, 2)}, TypeError, "mesh"),
+            ({"min_area": 0.0}, ValueError, "min_area"),
+            ({"min_area": float("nan")}, ValueError, "min_area"),
+            ({"min_area": "a"}, TypeError, "min_area"),
+            ({"reduction": "x"}, ValueError, "reduction"),
+        ],
+    )
+    def test_bad_inputs(self, kwargs, exc, match):
+        """Bad inputs raise the documented error naming the argument."""
+        args = {"mesh": Mesh.rigid(8, 8, grid=(2, 2))}
+        args.update(kwargs)
+        with pytest.raises(exc, match=match):
+            fold_loss(**args)
+
+
+class TestFoldLossModule:
+    def test_equals_function(self):
+        """FoldLoss(...)(mesh) == fold_loss(mesh, ...)."""
+        m = Mesh.rigid(16, 8, grid=(2, 2)).deform(torch.randn(2, 3, 3, 2, generator=_gen()) * 3)
+        for red in ("sum", "mean", "none"):
+            torch.testing.assert_close(FoldLoss(0.2, red)(m), fold_loss(m, min_area=0.2, reduction=red))
+
+    def test_same_defaults(self):
+        """The module's defaults are the function's."""
+        assert _defaults(FoldLoss.__init__) == _defaults(fold_loss)
+        assert "min_area=0.05" in repr(FoldLoss())
+
+    def test_bad_options(self):
+        """Bad options raise at construction."""
+        with pytest.raises(ValueError, match="reduction"):
+            FoldLoss(reduction="max")
+        with pytest.raises(ValueError, match="min_area"):
+            FoldLoss(min_area=-1.0)

@@ -15,11 +15,13 @@ from ._checks import ShapeError
 from ._convert import ImageSpec, from_tensor, to_tensor
 from .losses import (
     BoundaryLoss,
+    FoldLoss,
     GeometricLoss,
     ObjectIRLoss,
     ObjectLoss,
     boundary_loss,
     edge_weights,
+    fold_loss,
     geometric_loss,
     object_loss,
 )
@@ -36,6 +38,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
 
 __all__ = [
     "BoundaryLoss",
+    "FoldLoss",
     "GeometricLoss",
     "ImageSpec",
     "Mesh",
@@ -50,6 +53,7 @@ __all__ = [
     "boundary_loss",
     "distortion_error",
     "edge_weights",
+    "fold_loss",
     "from_tensor",
     "geometric_loss",
     "map_boxes",

@@ -11,6 +11,12 @@
 Each has a module face (:class:`ObjectLoss`, :class:`GeometricLoss`, :class:`BoundaryLoss`) that
 stores the options and calls the function, and :class:`ObjectIRLoss` combines the three.
 
+Beside the paper's losses, :func:`fold_loss` (:class:`FoldLoss`) penalises folded or flattened
+quads. The paper needs none (its network's smooth output rarely folds, and the retargeter repairs
+folds afterwards), but a mesh optimised directly, vertex by vertex, can fold: add
+``lambda_f * fold_loss(mesh_out)`` to the objective when you optimise meshes yourself (the
+per-image solver uses the same barrier internally).
+
 Convention:
     - images ``(B, C, H, W)`` floating in [0, 1]; an image of size ``(h, w)`` spans
       ``[0, w] x [0, h]`` and pixel ``(i, j)`` has centre ``(j + 0.5, i + 0.5)``;
@@ -38,16 +44,18 @@ import torch.nn.functional as F
 from torch import Tensor, nn
 
 from ._checks import ShapeError, check_finite, check_positive, check_shape, check_tensor
-from .mesh import Mesh
+from .mesh import Mesh, signed_quad_areas
 from .warp import map_boxes, warp_image
 
 __all__ = [
     "BoundaryLoss",
+    "FoldLoss",
     "GeometricLoss",
     "ObjectIRLoss",
     "ObjectLoss",
     "boundary_loss",
     "edge_weights",
+    "fold_loss",
     "geometric_loss",
     "object_loss",
 ]
@@ -599,6 +607,67 @@ def boundary_loss(mesh_out: Mesh, *, reduction: str = "sum") -> Tensor:
     return per.mean()
 
 
+# ---------------------------------------------------------------------------- fold penalty
+def fold_loss(mesh: Mesh, *, min_area: float = 0.05, reduction: str = "sum") -> Tensor:
+    """Fold penalty (not in the paper): every quad of ``mesh`` should stay convex and unflipped.
+
+    Each quad has four corner triangles ``(p[k-1], p[k], p[k+1])`` (:meth:`objectir.Mesh.signed_areas`).
+    With ``a`` the signed area of one, relative to the same triangle of the rigid mesh of
+    ``mesh.size`` (so ``a = 1`` on a rigid or uniformly scaled mesh), the triangle pays
+    ``relu(min_area - a) ** 2``. The loss is therefore exactly 0 when every corner triangle keeps
+    at least ``min_area`` of its rigid area (a fold-free mesh whose quads are not flattened below
+    ``min_area``), and positive as soon as a quad folds (``a <= 0``: flipped, self-intersecting or
+    with a reflex corner, what :meth:`objectir.Mesh.folded` reports) or flattens below
+    ``min_area``. The squared hinge has a continuous gradient, which pushes the offending
+    vertices back apart. ``min_area`` means what it means in :func:`objectir.repair_folds` and
+    ``SolverConfig.min_area``.
+
+    Use it when you optimise meshes yourself (gradient descent on vertices, or a network trained
+    without the paper's smoothness), e.g. ``loss = ObjectIRLoss()(...)["total"] + 10 * fold_loss(m)``.
+
+    Convention:
+        ``mesh`` is any :class:`objectir.Mesh` (normally the deformed output mesh ``M_f``); areas
+        are measured in its own pixels.
+
+    Args:
+        mesh: the mesh, batch ``B``.
+        min_area: the smallest corner-triangle area that costs nothing, as a fraction of the rigid
+            one (a number > 0; default 0.05).
+        reduction: ``"sum"`` (per image the sum over its ``4 U V`` corner triangles, then the batch
+            mean), ``"mean"`` (per image divided by ``4 U V``, then the batch mean) or ``"none"``
+            (the ``(B,)`` per-image sums).
+
+    Returns:
+        A scalar tensor, or ``(B,)`` for ``reduction="none"``.
+
+    Raises:
+        TypeError: ``mesh`` not a ``Mesh``, ``min_area`` not a number.
+        ValueError: ``min_area`` not finite and > 0, bad ``reduction``.
+
+    Example:
+        >>> m = Mesh.rigid(8, 8, grid=(2, 2))
+        >>> fold_loss(m).item()
+        0.0
+        >>> motion = torch.zeros(1, 3, 3, 2)
+        >>> motion[0, 1, 1, 0] = 6.0  # the centre vertex pushed past its right neighbour
+        >>> folded = m.deform(motion)
+        >>> folded.folded().item(), bool(fold_loss(folded) > 0)
+        (True, True)
+    """
+    _check_mesh(mesh, "mesh")
+    min_area = check_positive(min_area, "min_area")
+    reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+    (h, w), (u, v) = mesh.size, mesh.grid
+    ref = (h / u) * (w / v)  # twice a rigid corner triangle, as signed_quad_areas measures it
+    rel = signed_quad_areas(mesh.quads()) / ref  # (B, U, V, 4)
+    per = F.relu(min_area - rel).square().sum(dim=(1, 2, 3))
+    if reduction == "none":
+        return per
+    if reduction == "mean":
+        per = per / (4 * u * v)
+    return per.mean()
+
+
 # ---------------------------------------------------------------------------- modules
 class ObjectLoss(nn.Module):
     """Module face of :func:`object_loss` (Eq. 2); stores ``samples`` and ``reduction``.
@@ -691,6 +760,30 @@ class BoundaryLoss(nn.Module):
 
     def extra_repr(self) -> str:
         return f"reduction={self.reduction!r}"
+
+
+class FoldLoss(nn.Module):
+    """Module face of :func:`fold_loss` (not in the paper); stores ``min_area`` and ``reduction``.
+
+    Args:
+        min_area: the smallest corner-triangle area that costs nothing, as a fraction of the rigid one.
+        reduction: ``"sum"``, ``"mean"`` or ``"none"``.
+
+    Example:
+        >>> FoldLoss()(Mesh.rigid(16, 8, grid=(4, 4))).item()
+        0.0
+    """
+
+    def __init__(self, min_area: float = 0.05, reduction: str = "sum") -> None:
+        super().__init__()
+        self.min_area = check_positive(min_area, "min_area")
+        self.reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+
+    def forward(self, mesh: Mesh) -> Tensor:
+        return fold_loss(mesh, min_area=self.min_area, reduction=self.reduction)
+
+    def extra_repr(self) -> str:
+        return f"min_area={self.min_area}, reduction={self.reduction!r}"
 
 
 class ObjectIRLoss(nn.Module):
