@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
 from PIL import Image
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -32,3 +33,11 @@ def test_retarget_photo_example(tmp_path: Path) -> None:
     assert h == 2 * 300 + 8 and w > 451 + 2 * 676
     again = subprocess.run(cmd, capture_output=True, text=True, timeout=300)
     assert again.returncode != 0 and "--force" in again.stderr
+
+
+def test_sdist_ships_examples_and_benchmarks() -> None:
+    """The sdist includes examples/ and benchmarks/, so this file's tests also run from an sdist."""
+    tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
+    config = tomllib.loads((ROOT / "pyproject.toml").read_text())
+    include = config["tool"]["hatch"]["build"]["targets"]["sdist"]["include"]
+    assert {"examples", "benchmarks", "tests", "src/objectir"} <= set(include)
