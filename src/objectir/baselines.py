@@ -1,4 +1,4 @@
-"""Comparison methods for evaluation: plain scaling (SCL), centre cropping (CR), seam carving (SC).
+"""Comparison methods for evaluation: scaling (SCL), centre cropping (CR), seam carving (SC, LQR).
 
 Every method returns a :class:`BaselineResult`: the output image and a coordinate map from the
 input to the output (:class:`AffineMap` or :class:`PixelMap`), so object boxes can be mapped and
@@ -7,7 +7,10 @@ scored exactly, as objectir's own meshes are (Object-IR, Sec. 3.3 and 4.3).
 Seam carving (Avidan and Shamir, 2007) runs through the established ``seam-carving`` package
 (PyPI, MIT licence), an optional dependency: ``pip install objectir[peers]``. The algorithm is
 patented in some countries; objectir never depends on it by default, ships no implementation of it,
-and uses it only as an evaluation baseline (see ``docs/evaluation.md``).
+and uses it only as an evaluation baseline (see ``docs/evaluation.md``). :func:`liquid_rescale` runs
+seam carving as users meet it, through liblqr, the C library behind ImageMagick's
+``-liquid-rescale`` and GIMP's Liquid Rescale (LGPL-3.0, loaded with ``ctypes`` when installed:
+``apt-get install liblqr-1-0`` or ``brew install liblqr``; nothing of it ships with objectir).
 
 Convention:
     - ``size`` is ``(h', w')``; ``ratio`` is target width / source width (height kept), or a pair
@@ -25,6 +28,8 @@ Convention:
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import math
 import time
 from collections.abc import Sequence
@@ -46,12 +51,16 @@ __all__ = [
     "BaselineResult",
     "PixelMap",
     "crop",
+    "liquid_rescale",
+    "lqr_available",
     "scale",
     "seam_carve",
 ]
 
-#: Seam-carving backends :func:`seam_carve` accepts (``"auto"`` picks the first installed one).
-SEAM_BACKENDS = ("auto", "seam-carving")
+#: Seam-carving backends :func:`seam_carve` accepts: ``"seam-carving"`` (the PyPI package) and
+#: ``"lqr"`` (liblqr, as :func:`liquid_rescale`). ``"auto"`` means ``"seam-carving"``: the two
+#: implementations give different outputs, so one never silently stands in for the other.
+SEAM_BACKENDS = ("auto", "seam-carving", "lqr")
 
 _PEERS_HINT = "pip install objectir[peers]"
 
@@ -253,7 +262,7 @@ class BaselineResult:
         mapper: input -> output coordinate map (``mapper(points)`` for ``(N, 2)``,
             ``mapper(boxes)`` for ``(N, 4)``, or ``mapper.map_points`` / ``mapper.map_boxes``).
         size: ``(h', w')``.
-        method: ``"scale"``, ``"crop"`` or ``"seam_carve"``.
+        method: ``"scale"``, ``"crop"``, ``"seam_carve"`` or ``"lqr"``.
         info: ``seconds`` (wall clock of the method itself) and method details.
     """
 
@@ -438,8 +447,9 @@ def seam_carve(
     and minimum-seam functions pick the seams and its seam insertion enlarges, and this function
     keeps the book of which input pixel lands where, so the output equals
     ``seam_carving.resize(image, (w', h'), energy_mode=energy, order=order)`` and boxes map exactly
-    (a box maps to the bounding box of its surviving pixels). Seam carving is patented in some
-    countries: it is an evaluation baseline only, never a default of objectir.
+    (a box maps to the bounding box of its surviving pixels). ``backend="lqr"`` runs
+    :func:`liquid_rescale` instead (liblqr, with ``order`` as its resize order). Seam carving is
+    patented in some countries: it is an evaluation baseline only, never a default of objectir.
 
     Convention:
         ``size = (h', w')`` or ``ratio``; the map is a :class:`PixelMap`. An enlargement inserts
@@ -451,7 +461,9 @@ def seam_carve(
             inputs as float32 in [0, 1]; RGBA: seams are chosen on RGB, alpha is carried along).
         size: ``(h', w')`` output size (or give ``ratio``).
         ratio: target width / source width, or ``(height_ratio, width_ratio)``.
-        backend: ``"auto"`` or ``"seam-carving"`` (the only backend so far).
+        backend: ``"seam-carving"`` (the PyPI package; ``"auto"`` means it) or ``"lqr"`` (liblqr
+            with ImageMagick's defaults, as :func:`liquid_rescale`; backward energy only, and it
+            enlarges in steps of at most 2x, so ``step_ratio`` must stay at its default).
         energy: ``"backward"`` (the gradient magnitude, the original paper) or ``"forward"``.
         order: ``"width-first"`` or ``"height-first"`` when both sides change.
         step_ratio: the largest enlargement per insertion pass, as the package's ``step_ratio``.
@@ -460,7 +472,8 @@ def seam_carve(
         A :class:`BaselineResult` with a :class:`PixelMap`.
 
     Raises:
-        ImportError: ``seam-carving`` is not installed (``pip install objectir[peers]``).
+        ImportError: ``seam-carving`` is not installed (``pip install objectir[peers]``), or liblqr
+            for ``backend="lqr"`` (``apt-get install liblqr-1-0``).
         ValueError: a bad size, ratio, backend, energy, order or step ratio.
 
     Example:
@@ -477,6 +490,15 @@ def seam_carve(
         raise ValueError(f"order must be 'width-first' or 'height-first', got {order!r}")
     if not (isinstance(step_ratio, (int, float)) and 0 < step_ratio <= 1):
         raise ValueError(f"step_ratio must be a number in (0, 1], got {step_ratio!r}")
+    if backend == "lqr":
+        if energy != "backward":
+            raise ValueError(f"backend 'lqr' has backward energy only, got energy={energy!r}")
+        if step_ratio != 0.5:
+            raise ValueError(
+                f"backend 'lqr' enlarges in liblqr's own steps (at most 2x), got step_ratio={step_ratio!r}; "
+                "leave step_ratio at its default"
+            )
+        return _liquid_rescale(image, size, ratio, 1, 0.0, order, "seam_carve")
     t0 = time.perf_counter()
     tensor, spec, (h, w), (h2, w2) = _prepare(image, size, ratio)
     sc = _seam_carving_module()
@@ -523,3 +545,273 @@ def seam_carve(
     info = {"seconds": seconds, "backend": "seam-carving", "energy": energy, "order": order}
     mapper = PixelMap(where, (h2, w2))
     return BaselineResult(from_tensor(out_tensor, spec), out_tensor, mapper, (h2, w2), "seam_carve", info)
+
+
+# ----------------------------------------------------------------------------- liblqr (liquid rescale)
+
+_LQR_INSTALL = "apt-get install liblqr-1-0 on Debian/Ubuntu, brew install liblqr on macOS"
+#: Library files tried, in order, after ``ctypes.util.find_library("lqr-1")``.
+_LQR_FILES = (
+    "liblqr-1.so.0",
+    "liblqr-1.0.dylib",
+    "liblqr-1.dylib",
+    "/opt/homebrew/lib/liblqr-1.0.dylib",
+    "/usr/local/lib/liblqr-1.0.dylib",
+    "liblqr-1-0.dll",
+)
+_lqr_lib: Any = None  # the bound library, once loaded
+
+# liblqr 0.4 enums (lqr_base.h): LqrRetVal, LqrColDepth, LqrImageType, LqrResizeOrder
+_LQR_OK = 1
+_LQR_COLDEPTH = {np.dtype(np.uint8): 0, np.dtype(np.float32): 2, np.dtype(np.float64): 3}
+_LQR_CUSTOM_IMAGE = 7
+_LQR_ORDER = {"width-first": 0, "height-first": 1}
+
+_c_void_p, _c_int = ctypes.c_void_p, ctypes.c_int
+_LQR_SIGNATURES: dict[str, tuple[Any, list[Any]]] = {
+    "lqr_carver_new_ext": (_c_void_p, [_c_void_p, _c_int, _c_int, _c_int, _c_int]),
+    "lqr_carver_destroy": (None, [_c_void_p]),
+    "lqr_carver_init": (_c_int, [_c_void_p, _c_int, ctypes.c_float]),
+    "lqr_carver_set_preserve_input_image": (None, [_c_void_p]),
+    "lqr_carver_set_image_type": (_c_int, [_c_void_p, _c_int]),
+    "lqr_carver_set_resize_order": (None, [_c_void_p, _c_int]),
+    "lqr_carver_attach": (_c_int, [_c_void_p, _c_void_p]),
+    "lqr_carver_resize": (_c_int, [_c_void_p, _c_int, _c_int]),
+    "lqr_carver_scan_reset": (None, [_c_void_p]),
+    "lqr_carver_scan_by_row": (_c_int, [_c_void_p]),
+    "lqr_carver_scan_line_ext": (_c_int, [_c_void_p, ctypes.POINTER(_c_int), ctypes.POINTER(_c_void_p)]),
+    "lqr_carver_get_width": (_c_int, [_c_void_p]),
+    "lqr_carver_get_height": (_c_int, [_c_void_p]),
+}
+
+
+def _open_lqr() -> ctypes.CDLL:
+    """Open liblqr: the system's ``lqr-1``, then the usual file names; ImportError when absent."""
+    found = ctypes.util.find_library("lqr-1")
+    for name in ([found] if found else []) + list(_LQR_FILES):
+        try:
+            return ctypes.CDLL(name)
+        except OSError:
+            continue
+    raise ImportError(
+        "liquid_rescale needs the C library liblqr (the engine of ImageMagick's -liquid-rescale), "
+        f"which was not found: {_LQR_INSTALL}"
+    )
+
+
+def _lqr_library() -> Any:
+    """liblqr with the signatures :func:`liquid_rescale` calls, loaded once."""
+    global _lqr_lib
+    if _lqr_lib is None:
+        lib = _open_lqr()
+        missing = [n for n in _LQR_SIGNATURES if not hasattr(lib, n)]
+        if missing:
+            raise ImportError(
+                f"the liblqr found ({lib._name}) lacks {', '.join(missing)}; install liblqr 0.4 or newer: "
+                f"{_LQR_INSTALL}"
+            )
+        for name, (restype, argtypes) in _LQR_SIGNATURES.items():
+            fn = getattr(lib, name)
+            fn.restype, fn.argtypes = restype, argtypes
+        _lqr_lib = lib
+    return _lqr_lib
+
+
+def lqr_available() -> str | None:
+    """``None`` when :func:`liquid_rescale` can run here, otherwise the one-line reason and the fix.
+
+    Example:
+        >>> reason = lqr_available()
+        >>> reason is None or "apt-get install liblqr-1-0" in reason
+        True
+    """
+    try:
+        _lqr_library()
+    except ImportError as err:
+        return str(err)
+    return None
+
+
+def _lqr_call(ret: int, what: str) -> None:
+    if ret != _LQR_OK:
+        reason = "out of memory" if ret == 2 else "an error"
+        raise RuntimeError(f"liblqr's {what} failed ({reason}, LqrRetVal {ret})")
+
+
+def _lqr_read(lib: Any, carver: int, size: tuple[int, int], channels: int, dtype: Any) -> np.ndarray:
+    """The carver's current image as an ``(h', w', channels)`` array, read a line at a time."""
+    by_row = bool(lib.lqr_carver_scan_by_row(carver))  # False: the carver is transposed, lines are columns
+    lines, length = size if by_row else size[::-1]
+    out = np.empty((lines, length, channels), dtype)
+    n, ptr = ctypes.c_int(), ctypes.c_void_p(0)
+    lib.lqr_carver_scan_reset(carver)
+    for _ in range(lines):
+        if not lib.lqr_carver_scan_line_ext(carver, ctypes.byref(n), ctypes.byref(ptr)) or not (
+            0 <= n.value < lines
+        ):
+            raise RuntimeError(f"liblqr's scan ended early or out of range (line {n.value} of {lines})")
+        ctypes.memmove(out[n.value].ctypes.data, ptr, out[n.value].nbytes)
+    return out if by_row else out.transpose(1, 0, 2)
+
+
+def _lqr_carve(
+    src: np.ndarray, size: tuple[int, int], delta_x: int, rigidity: float, order: str
+) -> tuple[np.ndarray, np.ndarray]:
+    """Liquid-rescale ``src`` ``(H, W, C)`` (uint8, float32 or float64) to ``size`` as ImageMagick
+    does (``lqr_carver_new_ext``, ``lqr_carver_init(delta_x, rigidity)``, ``lqr_carver_resize``),
+    carrying an attached float64 ``(x, y)`` index image through the same seams; returns the output
+    ``(h', w', C)`` in ``src``'s dtype and, per output pixel, the ``(x, y)`` it came from (not whole
+    numbers for pixels that seams inserted)."""
+    lib = _lqr_library()
+    h, w, c = src.shape
+    img = np.ascontiguousarray(src)
+    ys, xs = np.mgrid[0:h, 0:w]
+    index = np.ascontiguousarray(np.stack([xs, ys], axis=-1), dtype=np.float64)
+    carver = lib.lqr_carver_new_ext(img.ctypes.data, w, h, c, _LQR_COLDEPTH[img.dtype])
+    aux = lib.lqr_carver_new_ext(index.ctypes.data, w, h, 2, _LQR_COLDEPTH[index.dtype])
+    attached = False
+    try:
+        if not carver or not aux:
+            raise MemoryError(f"liblqr could not allocate carvers for a {h} x {w} image")
+        # the buffers stay numpy's: liblqr must not free them (it frees the copies it makes)
+        lib.lqr_carver_set_preserve_input_image(carver)
+        lib.lqr_carver_set_preserve_input_image(aux)
+        _lqr_call(lib.lqr_carver_set_image_type(aux, _LQR_CUSTOM_IMAGE), "lqr_carver_set_image_type")
+        _lqr_call(lib.lqr_carver_init(carver, delta_x, rigidity), "lqr_carver_init")
+        _lqr_call(lib.lqr_carver_attach(carver, aux), "lqr_carver_attach")
+        attached = True
+        lib.lqr_carver_set_resize_order(carver, _LQR_ORDER[order])
+        _lqr_call(lib.lqr_carver_resize(carver, size[1], size[0]), "lqr_carver_resize")
+        got = (lib.lqr_carver_get_height(carver), lib.lqr_carver_get_width(carver))
+        if got != tuple(size):
+            raise RuntimeError(f"liblqr resized to {got} instead of {tuple(size)}")
+        out = _lqr_read(lib, carver, size, c, img.dtype)
+        came_from = _lqr_read(lib, aux, size, 2, np.float64)
+    finally:
+        if carver:
+            lib.lqr_carver_destroy(carver)  # destroys the attached carver too
+        if aux and not attached:
+            lib.lqr_carver_destroy(aux)
+    return out, came_from
+
+
+def _lqr_where(came_from: np.ndarray, in_size: tuple[int, int]) -> np.ndarray:
+    """``where[i, j]``: the output pixel of input pixel ``(i, j)`` from the carried index image.
+
+    A seam removes pixels and inserts new ones: each inserted pixel is the mean of two neighbours
+    in the carving direction, so its carried ``(x, y)`` is not a whole number (a seam at the image's
+    first column or row duplicates its pixel exactly, to its left or above it). The original copy
+    of a pixel is the one carrying its whole-number ``(x, y)`` that lies furthest right, then lowest.
+    """
+    h, w = in_size
+    sx, sy = came_from[..., 0], came_from[..., 1]
+    orig = (sx == np.floor(sx)) & (sy == np.floor(sy))
+    oy, ox = np.nonzero(orig)
+    ix, iy = sx[orig].astype(np.int64), sy[orig].astype(np.int64)
+    flat = iy * w + ix
+    by_position = np.lexsort((oy, ox))[::-1]  # rightmost column first, then lowest row
+    _, first = np.unique(flat[by_position], return_index=True)
+    pick = by_position[first]
+    where = np.full((h, w, 2), -1, dtype=np.int32)
+    where[iy[pick], ix[pick]] = np.stack([ox[pick], oy[pick]], axis=1)
+    return where
+
+
+def _liquid_rescale(
+    image: Any, size: Any, ratio: Any, delta_x: Any, rigidity: Any, order: str, method: str
+) -> BaselineResult:
+    if isinstance(delta_x, bool) or not isinstance(delta_x, (int, np.integer)) or delta_x < 0:
+        raise ValueError(
+            f"delta_x must be a whole number >= 0 (the largest sideways step of a seam), got {delta_x!r}"
+        )
+    if (
+        isinstance(rigidity, bool)
+        or not isinstance(rigidity, (int, float, np.integer, np.floating))
+        or not 0 <= rigidity < math.inf
+    ):
+        raise ValueError(f"rigidity must be a finite number >= 0, got {rigidity!r}")
+    t0 = time.perf_counter()
+    tensor, spec, (h, w), (h2, w2) = _prepare(image, size, ratio)
+    if min(h2, w2) < 2:  # (the image itself is at least 2 x 2, to_tensor checks)
+        raise ValueError(
+            f"liquid_rescale needs an output of at least 2 pixels on each side, got {(h2, w2)}: liblqr "
+            "crashes on one-pixel lines; use scale for such sizes"
+        )
+    _lqr_library()  # a missing library fails here, before any work
+    chw = tensor[0].detach().cpu()
+    as_uint8 = (
+        np.dtype(spec.dtype) == np.uint8
+        if not isinstance(spec.dtype, torch.dtype)
+        else spec.dtype == torch.uint8
+    )
+    if as_uint8:  # 8-bit carving, as ImageMagick 6 (Debian's and Ubuntu's convert) and GIMP do
+        src = (chw * 255).round().clamp(0, 255).to(torch.uint8).permute(1, 2, 0).numpy()
+    else:  # 32-bit float carving, as ImageMagick 7 does
+        src = chw.to(torch.float32).permute(1, 2, 0).numpy()
+    out, came_from = _lqr_carve(np.ascontiguousarray(src), (h2, w2), int(delta_x), float(rigidity), order)
+    out_tensor = torch.from_numpy(out).permute(2, 0, 1)[None]
+    out_tensor = out_tensor.to(torch.float32) / 255 if as_uint8 else out_tensor.clamp(0, 1)
+    if tensor.dtype == torch.float64:
+        out_tensor = out_tensor.double()
+    where = _lqr_where(came_from, (h, w))
+    seconds = time.perf_counter() - t0
+    info = {"seconds": seconds, "backend": "lqr", "order": order, "delta_x": int(delta_x)}
+    info["rigidity"] = float(rigidity)
+    mapper = PixelMap(where, (h2, w2))
+    return BaselineResult(from_tensor(out_tensor, spec), out_tensor, mapper, (h2, w2), method, info)
+
+
+def liquid_rescale(
+    image: Any,
+    ratio: float | Sequence[float] | None = None,
+    *,
+    size: Sequence[int] | None = None,
+    delta_x: int = 1,
+    rigidity: float = 0.0,
+) -> BaselineResult:
+    """Seam carving as users run it: liblqr, ImageMagick's ``-liquid-rescale``, with an exact map.
+
+    Calls liblqr (the C library behind ImageMagick's ``-liquid-rescale`` and GIMP's Liquid
+    Rescale) through ``ctypes`` the way ImageMagick does: liblqr's default gradient energy,
+    ``lqr_carver_init(delta_x, rigidity)`` with ImageMagick's defaults, width then height,
+    enlargement by seam insertion in steps of at most 2x. For a uint8 image,
+    ``liquid_rescale(img, 0.5)`` equals ``convert in.png -liquid-rescale 50%x100% out.png``
+    pixel for pixel (ImageMagick 6, which carves 8-bit pixels; tested). An index image is attached
+    to the carver, so every pixel is followed through the same seams exactly.
+
+    Convention:
+        ``ratio`` (target width / source width, or ``(height_ratio, width_ratio)``) or
+        ``size = (h', w')``; the map is a :class:`PixelMap`. A reduction removes pixels (``-1``).
+        An enlargement inserts, before each seam pixel, the mean of it and its left (upper)
+        neighbour, and copies the pixel itself after it; each input pixel maps to that original
+        copy. So an inserted pixel lies between the two pixels it was made from, and a box's
+        mapped box spans exactly the pixels inserted between its own (all input pixels are kept).
+
+    Args:
+        image: as :func:`scale` (uint8 inputs are carved as 8-bit pixels, as ImageMagick 6 and
+            GIMP do; float inputs as float32 in [0, 1], as ImageMagick 7 does; RGBA: liblqr weighs
+            the energy by alpha and carries alpha along).
+        ratio: target width / source width, or ``(height_ratio, width_ratio)``.
+        size: ``(h', w')`` output size (or give ``ratio``).
+        delta_x: the largest sideways step of a seam between rows (liblqr's ``delta_x``;
+            ImageMagick's default 1; 0 gives straight seams).
+        rigidity: the penalty on slanted seams (liblqr's ``rigidity``; ImageMagick's default 0).
+
+    Returns:
+        A :class:`BaselineResult` with a :class:`PixelMap`, ``method="lqr"``.
+
+    Raises:
+        ImportError: liblqr is not installed (``apt-get install liblqr-1-0``, ``brew install liblqr``);
+            :func:`lqr_available` says so without raising.
+        ValueError: neither or both of ``ratio`` and ``size``, a bad size, ratio, ``delta_x`` or
+            ``rigidity``; an output with a side under 2 pixels (liblqr crashes on those;
+            ImageMagick itself switches to plain resizing for outputs of 2 pixels or fewer).
+        TypeError, ShapeError: an unsupported image.
+
+    Example:
+        >>> img = (np.random.default_rng(0).random((20, 30, 3)) * 255).astype(np.uint8)
+        >>> res = liquid_rescale(img, 0.5)  # doctest: +SKIP
+        >>> res.image.shape, res.mapper.map_boxes([[0, 0, 30, 20]]).tolist()  # doctest: +SKIP
+        ((20, 15, 3), [[0.0, 0.0, 15.0, 20.0]])
+    """
+    return _liquid_rescale(image, size, ratio, delta_x, rigidity, "width-first", "lqr")
