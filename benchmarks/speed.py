@@ -7,11 +7,13 @@ cost. The floor is measured in the same process and run as the methods, so the r
 method / floor is a figure that holds across machines even where milliseconds do not.
 
 Methods: ``solver`` (objectir's per-image solver with the annotated boxes), ``scale`` (SCL),
-``crop`` (CR), and ``sc`` (seam carving, ``seam-carving`` package; at 1024 px only, it takes
-seconds). Inputs are ``(1, 3, H, W)`` float32 tensors (the conversion from numpy is not timed,
-the public functions' input checks are); after one untimed warm-up, the method and the floor are
-timed alternately ``--repeats`` times, so that other load on a shared machine hits both alike;
-the figures are the median times and the median of the per-pair ratios.
+``crop`` (CR), ``sc`` (seam carving, ``seam-carving`` package; at 1024 px only, ``--sc-repeats``
+runs, default 1: it takes seconds) and ``lqr`` (seam carving by liblqr, ImageMagick's
+``-liquid-rescale``, through ``objectir.baselines.liquid_rescale``, here on float32 pixels; at
+1024 px only, ``--repeats`` runs). Inputs are ``(1, 3, H, W)`` float32 tensors (the conversion
+from numpy is not timed, the public functions' input checks are); after one untimed warm-up, the
+method and the floor are timed alternately ``--repeats`` times, so that other load on a shared
+machine hits both alike; the figures are the median times and the median of the per-pair ratios.
 
 The image is ``cat.png`` of retarget-dev (1024 x 683, 4 annotated boxes), resized to each width
 with its boxes scaled; without the data set, objectir's sample image with one central box.
@@ -27,6 +29,7 @@ Usage (from the repository root)::
 
     python benchmarks/speed.py                  # full suite (a few minutes on 2 cores)
     python benchmarks/speed.py --quick          # 256 and 1024 px, 1 repeat, no memory
+    python benchmarks/speed.py --quick --repeats 5 --sc-repeats 3   # the 1024 px peers with medians
     python benchmarks/speed.py --json benchmarks/results/speed.json --md benchmarks/results/speed.md
 """
 
@@ -58,7 +61,7 @@ from objectir.evaluation.report import _machine  # noqa: E402
 WIDTHS = (256, 512, 1024, 2048, 4096)
 RATIOS = (0.5, 1.5)
 DATA = ROOT.parent / "shared" / "data" / "retarget-dev"
-SC_WIDTHS = (1024,)
+SC_WIDTHS = (1024,)  # seam carving (sc, lqr) only at these widths
 MEMORY_SIZE = (2731, 4096)
 
 
@@ -109,7 +112,12 @@ def method_call(method: str, t: torch.Tensor, ratio: float, boxes: np.ndarray) -
     img = t  # baselines take tensors too
     from objectir import baselines
 
-    fn = {"scale": baselines.scale, "crop": baselines.crop, "sc": baselines.seam_carve}[method]
+    fn = {
+        "scale": baselines.scale,
+        "crop": baselines.crop,
+        "sc": baselines.seam_carve,
+        "lqr": baselines.liquid_rescale,
+    }[method]
     return lambda: fn(img, ratio=ratio)
 
 
@@ -170,7 +178,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--data", type=Path, default=DATA)
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--md", type=Path, default=None)
-    p.add_argument("--no-sc", action="store_true", help="skip seam carving")
+    p.add_argument("--no-sc", action="store_true", help="skip seam carving (sc and lqr)")
+    p.add_argument("--sc-repeats", type=int, default=1, help="timed runs of sc (default 1: it takes seconds)")
     p.add_argument("--memory-child", nargs=2, metavar=("METHOD", "RATIO"), help=argparse.SUPPRESS)
     args = p.parse_args(argv)
     if args.threads:
@@ -182,6 +191,14 @@ def main(argv: list[str] | None = None) -> int:
     methods = ["solver", "scale", "crop"]
     if not args.no_sc and available_methods()["sc"] is None:
         methods.append("sc")
+    if not args.no_sc:
+        from objectir.baselines import lqr_available
+
+        if (why := lqr_available()) is None:
+            methods.append("lqr")
+        else:
+            print(f"lqr skipped: {why}", flush=True)
+    print(f"torch.get_num_threads() = {torch.get_num_threads()}", flush=True)
     img, boxes, source = base_image(args.data)
     rows: list[dict[str, Any]] = []
     torch.set_grad_enabled(False)
@@ -191,9 +208,9 @@ def main(argv: list[str] | None = None) -> int:
         for r in RATIOS:
             floors = []
             for m in methods:
-                if m == "sc" and w not in SC_WIDTHS:
+                if m in ("sc", "lqr") and w not in SC_WIDTHS:
                     continue
-                n = 1 if m == "sc" else reps
+                n = args.sc_repeats if m == "sc" else reps
                 sec, floor, ratio = timed_pair(method_call(m, t, r, b), floor_call(t, r), n)
                 floors.append(floor)
                 rows.append({"method": m, "width": w, "height": t.shape[-2], "ratio": r, "ms": sec * 1e3,
@@ -203,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                          "ms": statistics.median(floors) * 1e3})  # fmt: skip
     memory: list[dict[str, Any]] = []
     if not args.quick:
-        for m in ["floor", *[m for m in methods if m != "sc"]]:
+        for m in ["floor", *[m for m in methods if m not in ("sc", "lqr")]]:
             for r in RATIOS:
                 cmd = [sys.executable, __file__, "--memory-child", m, str(r), "--data", str(args.data)]
                 if args.threads:
