@@ -44,12 +44,14 @@ class AxisConfig:
         structure: weight of the image structure (edge energy) of a cell.
         floor: resistance every cell has (so plain regions change smoothly, not to nothing).
         smooth: weight of the difference of neighbouring cells' scales.
-        min_scale: smallest scale of a cell when reducing (0.15: at most 6.7x squeezed).
+        min_scale: smallest scale of a cell when reducing (0.05: at most 20x squeezed).
         max_scale: largest scale of a cell when enlarging.
         crop: largest fraction of the axis that may be cropped (both ends together) when
             reducing; 0 disables the crop operator.
         crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1).
         saliency: weight of the saliency map (:func:`objectir.detect.saliency_map`) of a cell.
+        contrast: exponent on the resistances (relative to the largest) before the floor is
+            added: above 1, plain cells give way before anything else does, as seams do.
     """
 
     cells: int = 64
@@ -57,13 +59,14 @@ class AxisConfig:
     box_weight: float = 4.0
     face_weight: float = 12.0
     structure: float = 2.0
-    floor: float = 0.15
-    smooth: float = 2.0
-    min_scale: float = 0.15
-    max_scale: float = 4.0
-    crop: float = 0.2
+    floor: float = 0.01
+    smooth: float = 0.1
+    min_scale: float = 0.05
+    max_scale: float = 2.5
+    crop: float = 0.15
     crop_cost: float = 1.0
-    saliency: float = 3.0
+    saliency: float = 5.0
+    contrast: float = 4.0
 
 
 def _energy(image: Tensor) -> Tensor:
@@ -128,7 +131,7 @@ def axis_importance(
             if tuple(extra.shape[-2:]) != (h, w):
                 extra = F.interpolate(extra.to(torch.float32), (h, w), mode="bilinear", align_corners=False)
             maps.append((weight, extra[0, 0].to(torch.float32)))
-    res = np.full(n, cfg.floor, dtype=np.float64)
+    res = np.zeros(n, dtype=np.float64)
     for weight, m in maps:
         prof = m if axis == 1 else m.T  # (across, along)
         along = prof.shape[1]
@@ -146,7 +149,10 @@ def axis_importance(
         cover = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None) / np.diff(edges)
         face = labels is not None and i < len(labels) and labels[i] == "face"
         res += (cfg.face_weight if face else cfg.box_weight) * cover
-    return res
+    if cfg.contrast != 1.0 and res.max() > 0:  # sharpen: plain cells give way first
+        top = res.max()
+        res = top * (res / top) ** cfg.contrast
+    return cfg.floor + res
 
 
 def _qp(m: np.ndarray, total: float, lo: float, hi: float, smooth: float) -> tuple[np.ndarray, float]:

@@ -396,6 +396,8 @@ def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
     norm = torch.tensor(
         [[2.0 / w, 0.0, -1.0], [0.0, 2.0 / h, -1.0], [0.0, 0.0, 1.0]], device=target.device, dtype=dt
     )
+    if _axis_aligned(source) and _axis_aligned(target) and _covers_image(target):
+        return _grid_axis_aligned(source, target), None
     hq = (norm @ quad_homographies(target, source).to(dt)).reshape(b, u, v, 9)
     if target.is_rigid():
         return _grid_rigid_target(hq, target), None
@@ -405,6 +407,40 @@ def _sampling_grid(source: Mesh, target: Mesh) -> tuple[Tensor, Tensor | None]:
     covered = _covers_image(target)
     grid = _grid_per_pixel(hq.reshape(b * u * v, 9), idx, target.size, covered=covered)
     return grid, None if covered else idx >= 0
+
+
+def _axis_aligned(mesh: Mesh) -> bool:
+    """Whether every vertical grid line is vertical and every horizontal one horizontal."""
+    v = mesh.vertices.detach()
+    return bool((v[:, :, :, 0] == v[:, :1, :, 0]).all() and (v[:, :, :, 1] == v[:, :, :1, 1]).all())
+
+
+def _axis_map(knots_t: Tensor, knots_s: Tensor, at: Tensor) -> Tensor:
+    """Piecewise-linear map of ``at`` through ``knots_t -> knots_s`` (both ``(B, K+1)``)."""
+    b, k1 = knots_t.shape
+    q = at.expand(b, -1).contiguous()
+    j = (torch.searchsorted(knots_t.detach().contiguous(), q, right=True) - 1).clamp(0, k1 - 2)
+    t0, t1 = knots_t.gather(1, j), knots_t.gather(1, j + 1)
+    s0, s1 = knots_s.gather(1, j), knots_s.gather(1, j + 1)
+    return s0 + (q - t0) * (s1 - s0) / (t1 - t0)
+
+
+def _grid_axis_aligned(source: Mesh, target: Mesh) -> Tensor:
+    """Sampling grid of a warp between axis-aligned meshes: separable, one 1-D map per axis.
+
+    Between axis-aligned quads the per-quad homography is an axis scaling, so each output
+    column maps to one input column and each row to one row (exact, and differentiable in the
+    vertices). Returns ``(B, h', w', 2)``.
+    """
+    (h, w), (h2, w2) = source.size, target.size
+    sv, tv = source.vertices, target.vertices
+    dev, dt = tv.device, tv.dtype
+    xs = torch.arange(w2, device=dev, dtype=dt)[None] + 0.5
+    ys = torch.arange(h2, device=dev, dtype=dt)[None] + 0.5
+    gx = _axis_map(tv[:, 0, :, 0], sv[:, 0, :, 0], xs) * (2.0 / w) - 1  # (B, w')
+    gy = _axis_map(tv[:, :, 0, 1], sv[:, :, 0, 1], ys) * (2.0 / h) - 1  # (B, h')
+    b = gx.shape[0]
+    return torch.stack([gx[:, None, :].expand(b, h2, w2), gy[:, :, None].expand(b, h2, w2)], -1)
 
 
 def _grid_rigid_target(hq: Tensor, target: Mesh) -> Tensor:
