@@ -63,6 +63,48 @@ class TestTargetSize:
         with pytest.raises(ValueError, match="size"):
             target_size((10, 10), size=(0, 5))
 
+    @pytest.mark.parametrize(
+        "ratio",
+        [
+            np.float32(0.5),
+            np.float16(0.5),
+            np.int64(1),
+            torch.tensor(0.5),
+            torch.tensor([0.5]),
+            np.array(0.5),
+        ],
+    )
+    def test_numpy_and_torch_scalars(self, ratio) -> None:
+        """numpy scalars of any width and one-element tensors are ratios like Python floats."""
+        want = (100, 200) if float(ratio) == 1 else (100, 100)
+        assert target_size((100, 200), ratio) == want
+
+    @pytest.mark.parametrize(
+        "ratio", [(np.float32(0.5), np.float32(2.0)), np.array([0.5, 2.0]), torch.tensor([0.5, 2.0])]
+    )
+    def test_pairs_of_any_kind(self, ratio) -> None:
+        """A pair may be a tuple of numpy scalars, an array or a tensor of two."""
+        assert target_size((100, 200), ratio) == (50, 400)
+
+    @pytest.mark.parametrize(("ratio", "size"), [(1e3, None), (None, (30000, 30000))])
+    def test_pixel_limit(self, ratio, size) -> None:
+        """An output above MAX_PIXELS raises ValueError naming max_pixels; None lifts the limit."""
+        from objectir.retarget import MAX_PIXELS
+
+        with pytest.raises(ValueError, match="max_pixels"):
+            target_size((600, 800), ratio, size)
+        h2, w2 = target_size((600, 800), ratio, size, max_pixels=None)
+        assert h2 * w2 > MAX_PIXELS
+        with pytest.raises(ValueError, match="max_pixels"):
+            target_size((10, 10), 2.0, max_pixels=150)
+
+    @pytest.mark.parametrize("ratio", [1e300, (1e300, 1e300), 1e12])
+    def test_overflow(self, ratio) -> None:
+        """Ratios too large to compute raise ValueError (not OverflowError), with or without a limit."""
+        for limit in (None, 2**28):
+            with pytest.raises(ValueError, match="too large"):
+                target_size((683, 1024), ratio, max_pixels=limit)
+
 
 class TestRetarget:
     @pytest.mark.parametrize("ratio", [0.1, 0.5, 0.75, 1.25, 1.75, 4.0, (0.5, 1.0), (1.5, 0.7), (0.6, 0.6)])
@@ -102,7 +144,7 @@ class TestRetarget:
         assert res.source_mesh.size == img.shape[:2] and res.target_mesh.size == (90, 75)
         assert res.boxes[0].shape == (2, 4) and res.mapped_boxes[0].shape == (2, 4)
         assert res.image.shape == (90, 75, 3) and res.tensor.shape == (1, 3, 90, 75)
-        assert res.method == "net"  # auto: the shipped network, which met the quality bar
+        assert res.method == "axis"  # auto: the axis-aligned method (the blind study's choice)
 
     def test_solver_method(self) -> None:
         """method='solver' runs the per-image solver."""
@@ -160,7 +202,8 @@ class TestRetarget:
         a = np.zeros((*img.shape[:2], 1), np.uint8)
         a[:, :30] = 255
         out = retarget(np.concatenate([img, a], -1), 0.5, boxes=[])
-        assert out[:, :10, 3].min() == 255 and out[:, -5:, 3].max() == 0
+        assert out[:, :5, 3].min() == 255 and out[:, -5:, 3].max() == 0
+        assert (np.diff(out[..., 3].astype(int), axis=1) <= 0).all()  # the step stays one step
 
     def test_no_boxes_found_is_fine(self) -> None:
         """A flat image with no detectable object is retargeted, not refused."""
@@ -168,10 +211,19 @@ class TestRetarget:
         assert out.shape == (40, 30, 3) and int(out.min()) == 128 and int(out.max()) == 128
 
     def test_empty_boxes_is_plain_scaling(self) -> None:
-        """boxes=[] means no objects: the mesh stays rigid (plain scaling)."""
+        """boxes=[] means no objects: the solver's mesh stays rigid (plain scaling)."""
         img, _ = _scene()
-        res = retarget(img, 0.5, boxes=[], return_result=True)
+        res = retarget(img, 0.5, boxes=[], method="solver", return_result=True)
         assert res.target_mesh.is_rigid(atol=1e-2)
+
+    def test_empty_boxes_axis_follows_structure(self) -> None:
+        """With boxes=[] the default still follows the image: rows kept, busy columns kept wider."""
+        img = np.full((40, 80, 3), 128, np.uint8)
+        img[:, 50:70] = (np.random.default_rng(0).random((40, 20, 3)) * 255).astype(np.uint8)
+        res = retarget(img, 0.5, boxes=[], return_result=True)
+        assert res.method == "axis"
+        (box,) = objectir.map_boxes(torch.tensor([[50.0, 0.0, 70.0, 40.0]]), res.source_mesh, res.target_mesh)
+        assert float(box[2] - box[0]) > 15 and float(box[3] - box[1]) == pytest.approx(40.0)
 
     def test_batch_with_per_image_boxes(self) -> None:
         """A (B, C, H, W) batch takes one box array per image."""
@@ -540,3 +592,62 @@ class TestThreads:
             _load_default_model.cache_clear()
         assert len(builds) == 1
         assert len(models) == 4 and all(m is models[0] for m in models)
+
+
+class TestSafety:
+    def test_retarget_refuses_huge_outputs_quickly(self) -> None:
+        """retarget() checks the output size before allocating anything."""
+        img, _ = _scene()
+        with pytest.raises(ValueError, match="max_pixels"):
+            retarget(img, size=(30000, 30000), boxes=[])
+        with pytest.raises(ValueError, match="max_pixels"):
+            Retargeter(detector=None)(torch.rand(1, 3, 20, 30), (30000, 30000), boxes=[torch.zeros(0, 4)])
+
+    @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
+    @pytest.mark.parametrize("hw", [(40, 60), (300, 400)])
+    def test_half_precision(self, dtype, hw) -> None:
+        """float16/bfloat16 input (below and above the working resolution) gives the float32
+        result, rounded to the input's dtype, on every call."""
+        img = torch.rand(1, 3, *hw, generator=torch.Generator().manual_seed(0))
+        boxes = [[5.0, 5.0, 25.0, 30.0]]
+        ref = retarget(img, 0.5, boxes=boxes, method="solver")
+        eps = float(torch.finfo(dtype).eps)
+        for _ in range(3):
+            out = retarget(img.to(dtype), 0.5, boxes=boxes, method="solver")
+            assert out.dtype == dtype and out.shape == ref.shape
+            assert float((out.float() - ref).abs().mean()) < eps
+
+    def test_batch_of_one_with_box_list(self) -> None:
+        """A batch of one with boxes=[tensor] (one entry per image) is accepted like a larger batch."""
+        img = torch.rand(1, 3, 40, 60)
+        box = torch.tensor([[5.0, 5.0, 25.0, 30.0]])
+        res = retarget(img, 0.5, boxes=[box], method="scale", return_result=True)
+        assert res.boxes[0].tolist() == box.tolist()
+        res = retarget(img, 0.5, boxes=[np.asarray(box)], method="scale", return_result=True)
+        assert res.boxes[0].tolist() == box.tolist()
+
+    def test_box_limit(self) -> None:
+        """More than MAX_BOXES boxes keep the largest with a warning, so the solver stays fast."""
+        from objectir.retarget import MAX_BOXES
+
+        rng = np.random.default_rng(0)
+        n = 10 * MAX_BOXES
+        x1, y1 = rng.random(n) * 100, rng.random(n) * 60
+        side = np.where(np.arange(n) < MAX_BOXES, 20.0, 2.0)  # the first MAX_BOXES are the large ones
+        boxes = np.stack([x1, y1, x1 + side, y1 + side], 1)
+        img, _ = _scene()
+        with pytest.warns(UserWarning, match="MAX_BOXES"):
+            res = retarget(img, 0.5, boxes=boxes, method="solver", return_result=True)
+        kept = res.boxes[0]
+        assert kept.shape == (MAX_BOXES, 4)
+        assert bool(((kept[:, 2] - kept[:, 0]) == 20).all())
+
+    def test_scale_runs_no_detector(self) -> None:
+        """method='scale' never calls the detector."""
+
+        def boom(image):
+            raise AssertionError("detector called")
+
+        img, _ = _scene()
+        res = retarget(img, 0.5, method="scale", detector=boom, return_result=True)
+        assert res.method == "scale" and res.boxes[0].shape == (0, 4)
