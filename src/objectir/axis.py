@@ -132,17 +132,18 @@ def axis_importance(
                 extra = F.interpolate(extra.to(torch.float32), (h, w), mode="bilinear", align_corners=False)
             maps.append((weight, extra[0, 0].to(torch.float32)))
     res = np.zeros(n, dtype=np.float64)
+    along = w if axis == 1 else h
+    lo = np.minimum(np.floor(edges[:-1]).astype(np.int64), along - 1)
+    hi = np.maximum(lo + 1, np.ceil(edges[1:]).astype(np.int64))
+    span = int((hi - lo).max())
+    # the pixel columns (rows) of each cell, the last one repeated to a common length
+    idx = torch.as_tensor(np.minimum(lo[:, None] + np.arange(span)[None], hi[:, None] - 1))
     for weight, m in maps:
         prof = m if axis == 1 else m.T  # (across, along)
-        along = prof.shape[1]
-        cols = []
-        for j in range(n):
-            lo = min(math.floor(edges[j]), along - 1)
-            hi = max(lo + 1, math.ceil(edges[j + 1]))
-            band = prof[:, lo:hi].amax(1)
-            k = max(1, band.numel() // 4)
-            cols.append(float(band.topk(k).values.mean()))
-        res += weight * np.asarray(cols)
+        band = prof[:, idx].amax(-1)  # (across, cells): the strongest pixel across each cell
+        k = max(1, band.shape[0] // 4)
+        top = band.topk(k, dim=0).values.mean(0)
+        res += weight * top.to(torch.float64).numpy()
     bx = boxes.detach().to(torch.float64).cpu().numpy().reshape(-1, 4)
     for i, box in enumerate(bx):
         lo, hi = (box[0], box[2]) if axis == 1 else (box[1], box[3])
