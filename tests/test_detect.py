@@ -155,6 +155,11 @@ class TestRegistry:
         with pytest.raises(ValueError, match=r"unknown detector 'nope'.*default.*saliency"):
             get_detector("nope")
 
+    def test_missing_argument(self):
+        """A name whose factory needs an argument, given without one, points at 'name:PATH'."""
+        with pytest.raises(ValueError, match=r"'yolo' needs an argument.*'yolo:PATH'"):
+            get_detector("yolo")
+
     def test_wrong_type(self):
         """A spec that is neither a string nor callable raises TypeError."""
         with pytest.raises(TypeError, match="detector must be"):

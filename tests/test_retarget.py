@@ -640,7 +640,7 @@ class TestSafety:
             res = retarget(img, 0.5, boxes=boxes, method="solver", return_result=True)
         kept = res.boxes[0]
         assert kept.shape == (MAX_BOXES, 4)
-        assert bool(((kept[:, 2] - kept[:, 0]) == 20).all())
+        assert torch.allclose(kept[:, 2] - kept[:, 0], torch.tensor(20.0, dtype=kept.dtype))
 
     def test_scale_runs_no_detector(self) -> None:
         """method='scale' never calls the detector."""

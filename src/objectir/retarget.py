@@ -38,7 +38,7 @@ from .mesh import Mesh, repair_folds
 from .solver import SolverConfig, _snap_boundary, invert_mesh, solve_mesh
 from .warp import Warper, map_boxes
 
-__all__ = ["METHODS", "RetargetResult", "Retargeter", "retarget", "target_size"]
+__all__ = ["MAX_BOXES", "MAX_PIXELS", "METHODS", "RetargetResult", "Retargeter", "retarget", "target_size"]
 
 #: Methods :func:`retarget` accepts.
 METHODS = ("auto", "axis", "solver", "scale", "net", "net+refine")
@@ -139,39 +139,112 @@ class RetargetResult:
     info: dict[str, Any] = field(default_factory=dict)
 
 
+#: Largest output :func:`retarget` and :func:`target_size` make, in pixels, unless ``max_pixels``
+#: says otherwise (``None``: no limit): 2**28, e.g. 16384 x 16384 (an RGB float32 output tensor of
+#: 3 GiB, and as much again for the warp's work).
+MAX_PIXELS = 2**28
+
+#: Most object boxes per image: with more, the ``MAX_BOXES`` largest are kept, with a warning
+#: (the solver's cost grows with the number of boxes; 256 take it about a second).
+MAX_BOXES = 256
+
+
+def _ratio_value(r: Any, ratio: Any) -> float:
+    """One ratio as a float: a Python or numpy real, or a one-element array or tensor."""
+    if (isinstance(r, Tensor) and r.numel() == 1) or (isinstance(r, np.ndarray) and r.size == 1):
+        r = r.item()
+    if isinstance(r, (bool, np.bool_)) or not isinstance(r, numbers.Real):
+        raise ValueError(
+            f"ratio must be a number (width ratio) or a pair (height_ratio, width_ratio), got {ratio!r}"
+        )
+    return float(r)
+
+
 def target_size(
-    in_size: tuple[int, int], ratio: float | Sequence[float] | None = None, size: Any = None
+    in_size: tuple[int, int],
+    ratio: float | Sequence[float] | None = None,
+    size: Any = None,
+    *,
+    max_pixels: int | None = MAX_PIXELS,
 ) -> tuple[int, int]:
     """The output ``(h', w')`` for ``ratio`` (width, or ``(height, width)``) or an explicit ``size``.
+
+    ``ratio`` may be a Python or numpy number or a one-element tensor, or a pair of them (a tuple,
+    list, array or tensor of two).
+
+    Raises:
+        ValueError: a bad ratio or size, both or neither, or an output of more than ``max_pixels``
+            pixels (:data:`MAX_PIXELS` by default; ``None`` lifts the limit), or too large to compute.
 
     Example:
         >>> target_size((683, 1024), 0.5), target_size((683, 1024), (0.5, 1.0))
         ((683, 512), (342, 1024))
         >>> target_size((10, 10), size=(4, 6))
         (4, 6)
+        >>> target_size((100, 100), 1e6)
+        Traceback (most recent call last):
+        ...
+        ValueError: ratio 1000000.0 gives an output of 100 x 100000000 pixels ... more than max_pixels=...
     """
     h, w = in_size
     if (ratio is None) == (size is None):
         raise ValueError("give exactly one of ratio (e.g. 0.5 or (1.0, 0.5)) and size=(h, w)")
+    if max_pixels is not None and (
+        isinstance(max_pixels, bool) or not isinstance(max_pixels, int) or max_pixels < 1
+    ):
+        raise ValueError(f"max_pixels must be an int >= 1 or None, got {max_pixels!r}")
     if size is not None:
-        return check_size(size, "size")
-    if isinstance(ratio, (int, float)) and not isinstance(ratio, bool):
-        rh, rw = 1.0, float(ratio)
-    elif isinstance(ratio, (tuple, list)) and len(ratio) == 2:
-        rh, rw = float(ratio[0]), float(ratio[1])
+        h2, w2 = check_size(size, "size")
+        what = f"size {(h2, w2)}"
     else:
+        given: Any = ratio
+        pair = given.tolist() if isinstance(given, (Tensor, np.ndarray)) and given.ndim == 1 else given
+        if isinstance(pair, list) and len(pair) == 1 and isinstance(given, (Tensor, np.ndarray)):
+            pair = pair[0]  # a one-element array or tensor is one ratio
+        if isinstance(pair, (tuple, list)) and len(pair) == 2:
+            rh, rw = _ratio_value(pair[0], ratio), _ratio_value(pair[1], ratio)
+        elif isinstance(pair, (tuple, list)):
+            raise ValueError(
+                f"ratio must be a number (width ratio) or a pair (height_ratio, width_ratio), got {ratio!r}"
+            )
+        else:
+            rh, rw = 1.0, _ratio_value(ratio, ratio)
+        for name, r in (("height ratio", rh), ("width ratio", rw)):
+            if not math.isfinite(r) or r <= 0:
+                raise ValueError(f"{name} must be a finite number > 0, got {r!r}")
+        fh, fw = h * rh, w * rw
+        if not math.isfinite(fh * fw) or max(fh, fw) >= 2**31:
+            raise ValueError(
+                f"ratio {ratio!r} gives an output too large to compute from {in_size}; use a smaller ratio"
+            )
+        h2, w2 = round(fh), round(fw)
+        if h2 < 1 or w2 < 1:
+            raise ValueError(
+                f"ratio {ratio!r} gives an empty output of size {(h2, w2)} from {in_size}; use a larger ratio"
+            )
+        what = f"ratio {ratio!r}"
+    if max_pixels is not None and h2 * w2 > max_pixels:
         raise ValueError(
-            f"ratio must be a number (width ratio) or a pair (height_ratio, width_ratio), got {ratio!r}"
-        )
-    for name, r in (("height ratio", rh), ("width ratio", rw)):
-        if not math.isfinite(r) or r <= 0:
-            raise ValueError(f"{name} must be a finite number > 0, got {r!r}")
-    h2, w2 = round(h * rh), round(w * rw)
-    if h2 < 1 or w2 < 1:
-        raise ValueError(
-            f"ratio {ratio!r} gives an empty output of size {(h2, w2)} from {in_size}; use a larger ratio"
+            f"{what} gives an output of {h2} x {w2} pixels from {in_size}, more than max_pixels="
+            f"{max_pixels} ({max_pixels / 1e6:.3g} million); use a smaller ratio or size, or raise "
+            "max_pixels (None, or --max-pixels 0 on the command line: no limit)"
         )
     return h2, w2
+
+
+def _cap_boxes(t: Tensor, name: str = "boxes", *, stacklevel: int = 3) -> Tensor:
+    """Keep the :data:`MAX_BOXES` largest of ``(N, 4)`` boxes (in their order), warning when any go."""
+    if t.shape[0] <= MAX_BOXES:
+        return t
+    area = (t[:, 2] - t[:, 0]).clamp(min=0) * (t[:, 3] - t[:, 1]).clamp(min=0)
+    keep = torch.sort(torch.topk(area.detach(), MAX_BOXES).indices).values
+    warnings.warn(
+        f"{name} holds {t.shape[0]} boxes, more than objectir.retarget.MAX_BOXES = {MAX_BOXES}; kept the "
+        f"{MAX_BOXES} largest (merge small objects into group boxes to protect them)",
+        UserWarning,
+        stacklevel=stacklevel,
+    )
+    return t[keep]
 
 
 def _as_boxes(
@@ -595,8 +668,14 @@ class Retargeter(nn.Module):
         *,
         method: str = "auto",
         importance: Tensor | str | None = None,
+        max_pixels: int | None = MAX_PIXELS,
     ) -> RetargetResult:
         """Retarget ``image`` ``(B, C, H, W)`` (float in [0, 1]) to ``size = (h', w')``.
+
+        float16 and bfloat16 images are retargeted in float32 (half precision can neither
+        resample with antialiasing nor solve accurately); the output comes back in their dtype,
+        the meshes and boxes stay float32. With more than :data:`MAX_BOXES` boxes for an image,
+        the largest are kept (with a warning); ``method="scale"`` runs no detector.
 
         Args:
             image: input batch.
@@ -610,13 +689,17 @@ class Retargeter(nn.Module):
             importance: optional soft importance ``(B, 1, H, W)`` in [0, 1] that the solver
                 protects like boxes (weighted by the map), or ``"saliency"`` for the default
                 detector's saliency map (:func:`objectir.detect.importance_map`).
+            max_pixels: the largest output in pixels (:data:`MAX_PIXELS`; ``None``: no limit).
 
         Returns:
             A :class:`RetargetResult` (``image`` is the output tensor itself).
         """
         if method not in METHODS:
             raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-        size = check_size(size, "size")
+        size = target_size((image.shape[-2], image.shape[-1]), size=size, max_pixels=max_pixels)
+        in_dtype = image.dtype
+        if in_dtype in (torch.float16, torch.bfloat16):
+            image = image.float()
         if boxes is not None and len(boxes) != image.shape[0]:
             raise ValueError(
                 f"boxes must hold one (N, 4) tensor per image: {image.shape[0]} expected, got {len(boxes)}"
@@ -628,12 +711,16 @@ class Retargeter(nn.Module):
             axis_default = self.detector == "default" and (
                 method == "axis" or (method == "auto" and self.model is None)
             )
-            if boxes is None and axis_default:
-                # the axis method's default object source is its saliency map and faces, not boxes
+            if boxes is None and (axis_default or method == "scale"):
+                # the axis method's default object source is its saliency map and faces, not
+                # boxes; plain scaling needs no objects
                 boxes = [image.new_zeros(0, 4) for _ in range(image.shape[0])]
             elif boxes is None:
                 boxes = self.find_boxes(image)
-            boxes = [torch.as_tensor(bx).to(image).reshape(-1, 4) for bx in boxes]
+            boxes = [
+                _cap_boxes(torch.as_tensor(bx).to(image).reshape(-1, 4), f"boxes[{i}]")
+                for i, bx in enumerate(boxes)
+            ]
             t1 = time.perf_counter()
             imp = _as_importance(importance, image)
             src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
@@ -648,6 +735,7 @@ class Retargeter(nn.Module):
             for i, bx in enumerate(boxes)
         ]
         info.update(time_detect=t1 - t0, time_mesh=t2 - t1, time_warp=t3 - t2)
+        out = out.to(in_dtype)
         return RetargetResult(out, out, src, tgt, boxes, mapped, size, str(info.get("method")), info)
 
 
@@ -665,6 +753,7 @@ def retarget(
     enlargement: str = "inverse",
     importance: Any = None,
     grad: bool = False,
+    max_pixels: int | None = MAX_PIXELS,
 ) -> Any:
     """Retarget an image to a new aspect ratio, keeping its objects' shapes.
 
@@ -699,14 +788,16 @@ def retarget(
             ``mapped_boxes`` and the meshes) then carries the graph back to the image, to
             boxes given as a tensor that requires grad, and to the parameters of the
             retargeter's model. numpy and PIL results are detached copies.
+        max_pixels: the largest output in pixels (:data:`MAX_PIXELS`, 2**28); ``None`` lifts
+            the limit.
 
     Returns:
         The retargeted image in the input's type, dtype and layout, exactly the requested
         size; or a :class:`RetargetResult`.
 
     Raises:
-        ValueError: bad ratio or size, boxes outside the image or with ``x2 <= x1``,
-            an unknown method.
+        ValueError: bad ratio or size, an output above ``max_pixels``, boxes outside the
+            image or with ``x2 <= x1``, an unknown method.
         TypeError: an unsupported image type.
 
     Example:
@@ -720,12 +811,11 @@ def retarget(
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     tensor, spec = to_tensor(image, name="image")
     h, w = tensor.shape[-2:]
-    out_size = target_size((h, w), ratio, size)
+    out_size = target_size((h, w), ratio, size, max_pixels=max_pixels)
     if boxes is None:
         box_list = None
     elif (
-        tensor.shape[0] > 1
-        and isinstance(boxes, (list, tuple))
+        isinstance(boxes, (list, tuple))
         and len(boxes) == tensor.shape[0]
         and all(
             isinstance(bx, (Tensor, np.ndarray))
@@ -739,7 +829,7 @@ def retarget(
         box_list = [one] * tensor.shape[0]
     r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
     with contextlib.nullcontext() if grad else torch.no_grad():
-        res = r(tensor, out_size, box_list, method=method, importance=importance)
+        res = r(tensor, out_size, box_list, method=method, importance=importance, max_pixels=max_pixels)
     out_img = from_tensor(res.tensor, spec)
     if not return_result:
         return out_img

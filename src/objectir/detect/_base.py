@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import contextlib
 import functools
+import inspect
 import math
 import types
 from collections.abc import Callable, Sequence
@@ -241,7 +242,8 @@ def get_detector(spec: Any = None, **kwargs: Any) -> Detector:
         A :class:`Detector`.
 
     Raises:
-        ValueError: an unknown name (the message lists the available ones).
+        ValueError: an unknown name (the message lists the available ones), or a name whose
+            factory needs an argument given without one (``"yolo"`` instead of ``"yolo:PATH"``).
         TypeError: ``spec`` is neither a string nor callable.
         ImportError: the detector needs an optional dependency; the message names the pip extra.
 
@@ -265,7 +267,13 @@ def get_detector(spec: Any = None, **kwargs: Any) -> Detector:
                 "(or pass a Detector instance or a callable returning boxes)"
             )
         args = (arg,) if arg else ()
-        det = _REGISTRY[key](*args, **kwargs)
+        factory = _REGISTRY[key]
+        if not args and _needs_argument(factory, kwargs):
+            raise ValueError(
+                f"detector {spec!r} needs an argument: write it as '{key}:PATH' (for example "
+                f"'yolo:yolo11n.pt' for a YOLO weights file), or pass a Detector instance"
+            )
+        det = factory(*args, **kwargs)
         if not hasattr(det, "name"):
             with contextlib.suppress(AttributeError):  # slotted objects keep their type name
                 det.name = key  # type: ignore[attr-defined]
@@ -279,6 +287,18 @@ def get_detector(spec: Any = None, **kwargs: Any) -> Detector:
     raise TypeError(
         f"detector must be a registered name ({', '.join(available_detectors())}), a Detector or a "
         f"callable returning boxes, got {type(spec).__name__}"
+    )
+
+
+def _needs_argument(factory: Callable[..., Any], kwargs: dict[str, Any]) -> bool:
+    """Whether ``factory(**kwargs)`` lacks a required positional argument (``"name:ARG"``)."""
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):  # no signature (some builtins): let the call decide
+        return False
+    positional = (inspect.Parameter.POSITIONAL_ONLY, inspect.Parameter.POSITIONAL_OR_KEYWORD)
+    return any(
+        p.kind in positional and p.default is inspect.Parameter.empty and p.name not in kwargs for p in params
     )
 
 
