@@ -326,6 +326,59 @@ class TestWeights:
             get_weights("nope")
 
 
+class TestWeightsFiles:
+    def test_json_path_refused(self, tmp_path) -> None:
+        """save_weights refuses a .json path (the sidecar's name) before writing anything."""
+        with pytest.raises(ValueError, match=r"\.json"):
+            save_weights(ObjectIRSmall(grid=(4, 4)), tmp_path / "model.json")
+        assert list(tmp_path.iterdir()) == []
+
+    def test_no_overwrite_checks_both_files(self, tmp_path) -> None:
+        """overwrite=False refuses when the sidecar alone exists, and writes nothing."""
+        (tmp_path / "w.json").write_text("notes")
+        with pytest.raises(FileExistsError, match=r"w\.json"):
+            save_weights(ObjectIRSmall(grid=(4, 4)), tmp_path / "w.pt", overwrite=False)
+        assert not (tmp_path / "w.pt").exists() and (tmp_path / "w.json").read_text() == "notes"
+
+    def test_without_sidecar_checked_by_digest(self, tmp_path) -> None:
+        """Without its .json, a weights file is checked against its embedded state digest."""
+        import warnings
+
+        net = ObjectIRSmall(grid=(4, 4))
+        save_weights(net, tmp_path / "w.pt")
+        (tmp_path / "w.json").unlink()
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            load_model(str(tmp_path / "w.pt"))
+        blob = torch.load(tmp_path / "w.pt", weights_only=True)
+        name = next(iter(blob["state_dict"]))
+        blob["state_dict"][name] = blob["state_dict"][name] + 1  # corrupted tensors, old digest
+        torch.save(blob, tmp_path / "w.pt")
+        with pytest.raises(ValueError, match="state_sha256"):
+            load_model(str(tmp_path / "w.pt"))
+
+    def test_old_file_without_sidecar_warns(self, tmp_path) -> None:
+        """A file with neither sidecar nor digest loads with a warning that it is unchecked."""
+        p = tmp_path / "old.pt"
+        p.write_bytes(DEFAULT.path.read_bytes())
+        with pytest.warns(UserWarning, match="integrity"):
+            load_model(str(p))
+
+    @pytest.mark.parametrize("content", [b"", b"garbage" * 100, b"PK\x03\x04 truncated zip"])
+    def test_garbage_file(self, tmp_path, content) -> None:
+        """Garbage, empty or truncated files raise ValueError saying the file is not readable."""
+        p = tmp_path / "g.pt"
+        p.write_bytes(content)
+        with pytest.raises(ValueError, match="not a weights or checkpoint file"):
+            load_model(str(p))
+
+    def test_not_a_weights_file(self, tmp_path) -> None:
+        """A readable torch file of another kind raises ValueError naming the expected format."""
+        torch.save({"a": torch.zeros(2)}, tmp_path / "x.pt")
+        with pytest.raises(ValueError, match="not an objectir weights file"):
+            load_model(str(tmp_path / "x.pt"))
+
+
 class _Evil:
     def __reduce__(self):  # pragma: no cover - must never run
         return (print, ("this must not run",))

@@ -19,7 +19,16 @@ from torch import nn
 from .objectir_net import INPUTS, MeshNet, ObjectIRNet, box_channels
 from .resnet import Bottleneck, ResNet50Backbone, backbone_state_dict_keys, load_backbone_state_dict
 from .small import ObjectIRSmall
-from .weights import DEFAULT, WEIGHTS, Weights, get_weights, load_checkpoint, save_weights, sha256_file
+from .weights import (
+    DEFAULT,
+    WEIGHTS,
+    Weights,
+    get_weights,
+    load_checkpoint,
+    save_weights,
+    sha256_file,
+    state_digest,
+)
 
 __all__ = [
     "ARCHS",
@@ -41,6 +50,7 @@ __all__ = [
     "load_model",
     "save_weights",
     "sha256_file",
+    "state_digest",
 ]
 
 #: Architectures by name (the ``arch`` of a weights file or checkpoint).
@@ -64,7 +74,13 @@ def load_model(weights: str | Weights = "default", **kwargs: Any) -> nn.Module:
     """The network of registered ``weights`` (default :data:`DEFAULT`), checked and in eval mode.
 
     A path to a weights file written by :func:`save_weights` (``objectir export``) works too;
-    its sha256 is then read from the ``.json`` next to it when there is one.
+    its sha256 is then read from the ``.json`` next to it when there is one; without it, the
+    tensors are checked against the digest stored in the file (``state_sha256``), and a file
+    with neither loads with a warning that its integrity was not checked.
+
+    Raises:
+        ValueError: an unknown name, a file that is not an objectir weights file (garbage, a
+            truncated file, another format), or one whose sha256 or digest does not match.
     """
     if isinstance(weights, str) and weights != "default" and weights not in WEIGHTS:
         from pathlib import Path
@@ -76,8 +92,22 @@ def load_model(weights: str | Weights = "default", **kwargs: Any) -> nn.Module:
             )
         import json
 
+        from .weights import FORMAT, _unchecked_warning
+
         side = p.with_suffix(".json")
-        sha = json.loads(side.read_text()).get("sha256") if side.is_file() else None
+        sha = None
+        if side.is_file():
+            try:
+                sha = json.loads(side.read_text()).get("sha256")
+            except (OSError, json.JSONDecodeError, AttributeError) as err:
+                raise ValueError(f"cannot read the sidecar {side} of {p}: {err}") from None
         data = load_checkpoint(p, sha)
+        if data.get("format") != FORMAT or data.get("arch") not in ARCHS:
+            raise ValueError(
+                f"{p} is not an objectir weights file (format {data.get('format')!r}, arch "
+                f"{data.get('arch')!r}); write one from a training checkpoint with `objectir export`"
+            )
+        if sha is None and "state_sha256" not in data:
+            _unchecked_warning(p)
         weights = Weights(p.stem, str(p.resolve()), sha or sha256_file(p), str(data.get("arch")))
     return get_weights(weights).build(**kwargs)

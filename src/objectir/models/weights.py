@@ -7,8 +7,9 @@ when asked, checks its sha256 and opens it with ``torch.load(..., weights_only=T
 weights file is never a pickle that runs code.
 
 Weights file format (written by :func:`save_weights`, read by :func:`load_checkpoint`): a dict
-``{"format": "objectir-weights/1", "arch": str, "config": dict, "state_dict": dict}`` of plain
-types and tensors.
+``{"format": "objectir-weights/1", "arch": str, "config": dict, "state_dict": dict,
+"state_sha256": str}`` of plain types and tensors. ``state_sha256`` (:func:`state_digest`) lets a
+weights file be checked even without its ``.json`` sidecar; files written before it existed lack it.
 
 Example:
     >>> DEFAULT.name, DEFAULT.meta["input_size"]
@@ -19,8 +20,9 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import tempfile
+import pickle
+import warnings
+import zipfile
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from importlib import resources
@@ -30,7 +32,18 @@ from typing import Any
 import torch
 from torch import nn
 
-__all__ = ["DEFAULT", "WEIGHTS", "Weights", "get_weights", "load_checkpoint", "save_weights", "sha256_file"]
+from .._io import atomic_write, check_writable, write_text
+
+__all__ = [
+    "DEFAULT",
+    "WEIGHTS",
+    "Weights",
+    "get_weights",
+    "load_checkpoint",
+    "save_weights",
+    "sha256_file",
+    "state_digest",
+]
 
 FORMAT = "objectir-weights/1"
 
@@ -59,7 +72,9 @@ def load_checkpoint(
 
     Raises:
         FileNotFoundError: no such file.
-        ValueError: the sha256 differs (a corrupted or substituted file), or the file is not a dict.
+        ValueError: the sha256 differs (a corrupted or substituted file), the file is not one
+            ``torch.load(..., weights_only=True)`` reads (garbage, a truncated file, a pickle of
+            arbitrary objects), or it does not hold a dict.
     """
     path = Path(path)
     if not path.is_file():
@@ -71,20 +86,54 @@ def load_checkpoint(
                 f"sha256 of {path} is {got}, expected {sha256}: the file is corrupted or not the one "
                 "registered; reinstall objectir or re-export the weights"
             )
-    data = torch.load(path, map_location=map_location, weights_only=True)
+    try:
+        data = torch.load(path, map_location=map_location, weights_only=True)
+    except (RuntimeError, pickle.UnpicklingError, EOFError, zipfile.BadZipFile, ValueError, KeyError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(
+            f"{path} is not a weights or checkpoint file objectir can read safely (torch.load with "
+            f"weights_only=True failed: {first}); it may be truncated, corrupted or not a torch file"
+        ) from None
     if not isinstance(data, dict):
         raise ValueError(f"{path} must hold a dict, got {type(data).__name__}")
     return data
 
 
-def save_weights(model: nn.Module, path: str | Path, *, meta: Mapping[str, Any] | None = None) -> str:
+def state_digest(state_dict: Mapping[str, Any]) -> str:
+    """The hex sha256 of a state dict's names, dtypes, shapes and bytes (in name order).
+
+    Stored in a weights file as ``state_sha256``, it checks the tensors a file holds even when
+    the ``.json`` sidecar (with the file's own sha256) is missing.
+    """
+    h = hashlib.sha256()
+    for name in sorted(state_dict):
+        t = state_dict[name]
+        h.update(f"{name}|{t.dtype}|{tuple(t.shape)}|".encode())
+        h.update(t.detach().cpu().contiguous().reshape(-1).view(torch.uint8).numpy().tobytes())
+    return h.hexdigest()
+
+
+def save_weights(
+    model: nn.Module,
+    path: str | Path,
+    *,
+    meta: Mapping[str, Any] | None = None,
+    overwrite: bool = True,
+) -> str:
     """Write ``model`` (a :class:`objectir.models.MeshNet`) in the weights format, atomically.
 
     A JSON file with the metadata, the sha256 and the size is written next to it
-    (``path`` with suffix ``.json``).
+    (``path`` with suffix ``.json``), atomically too. Both are checked before anything is
+    written: ``path`` must not itself end in ``.json``, and with ``overwrite=False`` neither file
+    may exist.
 
     Returns:
         The sha256 of the written file.
+
+    Raises:
+        TypeError: ``model`` is not a :class:`objectir.models.MeshNet`.
+        ValueError: ``path`` ends in ``.json`` (the name of the metadata sidecar).
+        FileExistsError: ``overwrite`` is false and the file or its sidecar exists.
     """
     config = getattr(model, "config", None)
     arch = getattr(model, "arch", None)
@@ -93,23 +142,33 @@ def save_weights(model: nn.Module, path: str | Path, *, meta: Mapping[str, Any] 
             f"model must be an objectir.models.MeshNet (with arch and config()), got {type(model).__name__}"
         )
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    if path.suffix.lower() == ".json":
+        raise ValueError(
+            f"path must not end in .json, got {str(path)!r}: that is the name of the metadata sidecar "
+            f"written next to the weights; use {path.with_suffix('.pt').name!r}"
+        )
+    sidecar = path.with_suffix(".json")
+    check_writable(path, overwrite=overwrite)
+    check_writable(sidecar, overwrite=overwrite)
     state = {k: v.detach().cpu().clone().contiguous() for k, v in model.state_dict().items()}
-    blob = {"format": FORMAT, "arch": arch, "config": config(), "state_dict": state}
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    os.close(fd)
-    try:
+    blob = {
+        "format": FORMAT,
+        "arch": arch,
+        "config": config(),
+        "state_dict": state,
+        "state_sha256": state_digest(state),
+    }
+    written: dict[str, Any] = {}
+
+    def write(tmp: Path) -> None:
         torch.save(blob, tmp)
-        os.chmod(tmp, 0o644)  # mkstemp makes it private; a weights file is meant to be shared
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-    digest = sha256_file(path)
+        written.update(sha256=sha256_file(tmp), bytes=tmp.stat().st_size)
+
+    atomic_write(path, write, overwrite=overwrite)
     info = dict(meta or {})
-    info.update(file=path.name, sha256=digest, bytes=path.stat().st_size, arch=arch, config=config())
-    path.with_suffix(".json").write_text(json.dumps(info, indent=2) + "\n")
-    return digest
+    info.update(file=path.name, sha256=written["sha256"], bytes=written["bytes"], arch=arch, config=config())
+    write_text(sidecar, json.dumps(info, indent=2) + "\n", overwrite=overwrite)
+    return str(written["sha256"])
 
 
 @dataclass(frozen=True)
@@ -145,6 +204,7 @@ class Weights:
                 f"{self.path} is not an {self.arch!r} weights file of format {FORMAT!r} "
                 f"(got {data.get('format')!r}, {data.get('arch')!r})"
             )
+        _check_state(data, self.path)
         return data
 
     def build(self, *, device: Any = None, dtype: torch.dtype | None = None) -> nn.Module:
@@ -158,6 +218,29 @@ class Weights:
         if device is not None or dtype is not None:
             model.to(device=device, dtype=dtype)
         return model
+
+
+def _check_state(data: Mapping[str, Any], path: Path) -> None:
+    """Check a weights file's ``state_dict`` against its embedded ``state_sha256`` (when it has one)."""
+    state = data.get("state_dict")
+    if not isinstance(state, Mapping) or not all(isinstance(v, torch.Tensor) for v in state.values()):
+        raise ValueError(f"{path} has no state_dict of tensors; it is not an objectir weights file")
+    want = data.get("state_sha256")
+    if want is not None and state_digest(state) != want:
+        raise ValueError(
+            f"the tensors in {path} do not match the digest stored with them (state_sha256): the file is "
+            "corrupted; re-export the weights"
+        )
+
+
+def _unchecked_warning(path: Path) -> None:
+    warnings.warn(
+        f"weights {path} have no {path.with_suffix('.json').name} sidecar and no embedded digest "
+        "(written before objectir stored one), so their integrity cannot be checked; re-export them "
+        "with `objectir export` to add it",
+        UserWarning,
+        stacklevel=3,
+    )
 
 
 _SMALL_META: dict[str, Any] = {

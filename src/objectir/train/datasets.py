@@ -39,6 +39,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from .._io import write_text
 from ..mesh import Mesh
 from ..solver import SolverConfig, solve_mesh
 
@@ -326,10 +327,7 @@ class ImageFolderBoxes(BoxSource):
                 arr = np.asarray(im.convert("RGB"), dtype=np.float32) / 255
             t = torch.from_numpy(arr).permute(2, 0, 1)[None]
             table[p.name] = detect_boxes(t, detector)[0].double().tolist()
-        cache_dir.mkdir(parents=True, exist_ok=True)
-        tmp = cache.with_suffix(".tmp")
-        tmp.write_text(json.dumps(table))
-        tmp.replace(cache)
+        write_text(cache, json.dumps(table))  # atomic: parallel ranks never read half a cache
         return [np.asarray(table[p.name], dtype=np.float64).reshape(-1, 4) for p in self.files]
 
     def __len__(self) -> int:

@@ -29,7 +29,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -39,6 +38,7 @@ from typing import Any
 import torch
 from torch import Tensor, nn
 
+from .._io import atomic_write, check_writable, save_torch, write_text
 from ..losses import ObjectIRLoss, boundary_loss
 from ..mesh import Mesh
 from ..models import MeshNet, build_model, load_checkpoint, save_weights
@@ -281,18 +281,6 @@ def train_step_losses(
 
 
 # ---------------------------------------------------------------------------- checkpoints
-def _atomic_save(obj: Any, path: Path) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    os.close(fd)
-    try:
-        torch.save(obj, tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-
-
 def save_checkpoint(
     path: str | Path,
     model: MeshNet,
@@ -301,7 +289,8 @@ def save_checkpoint(
     step: int,
     cfg: TrainConfig,
 ) -> None:
-    """Write a resumable checkpoint atomically (a temporary file renamed over ``path``)."""
+    """Write a resumable checkpoint atomically (:func:`objectir._io.atomic_write`: a temporary
+    file renamed over ``path``, so an interrupted save keeps the previous checkpoint)."""
     state = {
         "format": CHECKPOINT_FORMAT,
         "arch": model.arch,
@@ -312,18 +301,22 @@ def save_checkpoint(
         "step": int(step),
         "config": dataclasses.asdict(cfg),
     }
-    _atomic_save(state, Path(path))
+    save_torch(state, path)
 
 
 def _model_from_checkpoint(data: dict[str, Any]) -> MeshNet:
-    if data.get("format") == CHECKPOINT_FORMAT:
-        model = build_model(data["arch"], **data["model_config"])
-        model.load_state_dict(data["model"])
-    elif "state_dict" in data and "arch" in data:  # a weights file
-        model = build_model(data["arch"], **data["config"])
-        model.load_state_dict(data["state_dict"])
-    else:
-        raise ValueError("not an objectir training checkpoint or weights file")
+    try:
+        if data.get("format") == CHECKPOINT_FORMAT:
+            model = build_model(data["arch"], **data["model_config"])
+            model.load_state_dict(data["model"])
+        elif "state_dict" in data and "arch" in data:  # a weights file
+            model = build_model(data["arch"], **data["config"])
+            model.load_state_dict(data["state_dict"])
+        else:
+            raise ValueError("not an objectir training checkpoint or weights file")
+    except (KeyError, TypeError, RuntimeError) as err:  # missing entries, wrong shapes
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise ValueError(f"the checkpoint does not hold a model objectir can rebuild: {first}") from None
     return model
 
 
@@ -538,7 +531,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
             summary["param_checksums"] = [float(g.double().sum()) for g in gathered]
         dist.barrier()
     if rank == 0:
-        (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        write_text(out_dir / "summary.json", json.dumps(summary, indent=2) + "\n")
         assert writer is not None
         log_file.close()
         if tb is not None:
@@ -583,15 +576,33 @@ def _validate(
 
 
 # ---------------------------------------------------------------------------- export
-def export_weights(checkpoint: str | Path, path: str | Path, *, meta: dict[str, Any] | None = None) -> str:
-    """Write the model of a training checkpoint in the package's weights format; returns its sha256."""
+def export_weights(
+    checkpoint: str | Path,
+    path: str | Path,
+    *,
+    meta: dict[str, Any] | None = None,
+    overwrite: bool = True,
+) -> str:
+    """Write the model of a training checkpoint in the package's weights format; returns its sha256.
+
+    The weights and their ``.json`` sidecar are written atomically (see :func:`save_weights`,
+    which also refuses a ``.json`` path, and with ``overwrite=False`` an existing file or sidecar).
+    """
+    if Path(path).suffix.lower() == ".json":
+        raise ValueError(
+            f"path must not end in .json, got {str(path)!r}: that is the name of the metadata sidecar "
+            "written next to the weights; use a .pt path"
+        )
+    if not overwrite:
+        check_writable(path, overwrite=False)
+        check_writable(Path(path).with_suffix(".json"), overwrite=False)
     data = load_checkpoint(checkpoint)
     model = _model_from_checkpoint(data)
     info = dict(meta or {})
     if data.get("format") == CHECKPOINT_FORMAT:
         info.setdefault("trained_steps", data["step"])
         info.setdefault("train_config", data["config"])
-    return save_weights(model, path, meta=info)
+    return save_weights(model, path, meta=info, overwrite=overwrite)
 
 
 class _Core(nn.Module):
@@ -605,14 +616,18 @@ class _Core(nn.Module):
         return self.model.predict(x, boxes, valid, cond)
 
 
-def export_torchscript(model: MeshNet | str | Path, path: str | Path) -> torch.jit.ScriptModule:
+def export_torchscript(
+    model: MeshNet | str | Path, path: str | Path, *, overwrite: bool = True
+) -> torch.jit.ScriptModule:
     """Trace the network's tensor core :meth:`MeshNet.predict` to TorchScript and save it.
 
     The traced module takes ``(x, boxes, valid, cond)`` as :meth:`MeshNet.predict` does (``x``
     ``(B, 3, *input_size)``, or ``(B, 3, 1, 1)`` zeros for a network without the ``"image"``
     input; boxes in ``[0, 1]`` coordinates; ``cond = (log(w / h), log(h' / h), log(w' / w))``)
-    and returns the motion in cell units; any batch size and number of boxes.
+    and returns the motion in cell units; any batch size and number of boxes. The file is
+    written atomically; ``overwrite=False`` refuses to replace an existing one.
     """
+    check_writable(path, overwrite=overwrite)
     if not isinstance(model, nn.Module):
         model = _model_from_checkpoint(load_checkpoint(model))
     model = model.eval()
@@ -625,8 +640,7 @@ def export_torchscript(model: MeshNet | str | Path, path: str | Path) -> torch.j
     with torch.no_grad():
         traced = torch.jit.trace(core, (x, boxes.contiguous(), valid, cond), check_trace=False)
     traced = torch.jit.freeze(traced)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    torch.jit.save(traced, str(path))
+    atomic_write(path, lambda tmp: torch.jit.save(traced, str(tmp)), overwrite=overwrite)
     return traced  # type: ignore[no-any-return]
 
 
@@ -714,18 +728,35 @@ def _cmd_train(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
+    out = Path(args.output)
+    targets = [out, out.with_suffix(".json")] if args.format == "weights" else [out]
+    if args.format == "weights" and out.suffix.lower() == ".json":
+        print(
+            f"objectir export: -o {out} ends in .json, the name of the metadata sidecar written next to "
+            f"the weights; use -o {out.with_suffix('.pt')}",
+            file=sys.stderr,
+        )
+        return 2
+    existing = [str(t) for t in targets if t.exists()]
+    if existing and not args.force:
+        print(f"objectir export: refusing to overwrite {', '.join(existing)}; pass --force", file=sys.stderr)
+        return 1
     try:
+        for t in targets:
+            check_writable(t)
         if args.format == "weights":
-            meta = json.loads(Path(args.meta).read_text()) if args.meta else None
-            digest = export_weights(args.checkpoint, args.output, meta=meta)
-            print(
-                f"objectir export: {args.output} (sha256 {digest}) and "
-                f"{Path(args.output).with_suffix('.json')}"
-            )
+            try:
+                meta = json.loads(Path(args.meta).read_text()) if args.meta else None
+            except (OSError, json.JSONDecodeError) as err:
+                raise ValueError(f"--meta: cannot read {args.meta}: {err}") from None
+            if meta is not None and not isinstance(meta, dict):
+                raise ValueError(f"--meta: {args.meta} must hold a JSON object")
+            digest = export_weights(args.checkpoint, out, meta=meta, overwrite=args.force)
+            print(f"objectir export: {out} (sha256 {digest}) and {out.with_suffix('.json')}")
         else:
-            export_torchscript(args.checkpoint, args.output)
-            print(f"objectir export: TorchScript core of {args.checkpoint} -> {args.output}")
-    except (ValueError, FileNotFoundError) as err:
+            export_torchscript(args.checkpoint, out, overwrite=args.force)
+            print(f"objectir export: TorchScript core of {args.checkpoint} -> {out}")
+    except (ValueError, OSError) as err:
         print(f"objectir export: {err}", file=sys.stderr)
         return 2
     return 0
@@ -814,9 +845,15 @@ def register(subparsers: Any) -> None:
 
     e = subparsers.add_parser("export", help="export a trained model (weights file or TorchScript)")
     e.add_argument("checkpoint", help="training checkpoint (last.pt) or weights file")
-    e.add_argument("-o", "--output", required=True)
+    e.add_argument(
+        "-o",
+        "--output",
+        required=True,
+        help="output file (weights: also writes its .json sidecar next to it)",
+    )
     e.add_argument("--format", default="weights", choices=("weights", "torchscript"))
     e.add_argument("--meta", help="JSON of metadata for the weights file (licence, data, recipe, metrics)")
+    e.add_argument("--force", action="store_true", help="overwrite an existing output (and sidecar)")
     e.set_defaults(func=_cmd_export)
 
 
