@@ -116,11 +116,12 @@ class TestLoadDataset:
             "annotations": [
                 {"image_id": 7, "bbox": [20, 10, 24, 24], "category_id": 1},
                 {"image_id": 7, "bbox": [3, 3, 0, 5], "category_id": 1},
-            ],  # degenerate: dropped
+            ],  # degenerate: dropped, with a warning
             "categories": [{"id": 1, "name": "dog"}],
         }
         (data / "coco.json").write_text(json.dumps(coco))
-        (s,) = load_dataset(data, data / "coco.json")
+        with pytest.warns(UserWarning, match="zero-size"):
+            (s,) = load_dataset(data, data / "coco.json")
         assert s.name == "b.png" and s.boxes.tolist() == [[20, 10, 44, 34]] and s.labels == ["dog"]
 
     def test_missing(self, tmp_path: Path, data: Path) -> None:
@@ -131,6 +132,63 @@ class TestLoadDataset:
         (data / "images" / "c.jpg").unlink()
         with pytest.raises(FileNotFoundError, match=r"c\.jpg"):
             load_dataset(data)
+
+
+def _with_boxes(root: Path, boxes: list[list[float]]) -> Path:
+    """The test set with the boxes of a.png (32 x 48, HxW) replaced by ``boxes``."""
+    ann = json.loads((root / "annotations.json").read_text())
+    ann["images"][0]["boxes"] = [{"xyxy": b} for b in boxes]
+    (root / "annotations.json").write_text(json.dumps(ann))
+    return root
+
+
+class TestDataChecks:
+    def test_inverted_box_refused(self, data: Path) -> None:
+        """An inverted box (x2 < x1) raises ValueError naming the image, instead of being dropped."""
+        with pytest.raises(ValueError, match=r"box 1 of 'images/a\.png'.*inverted"):
+            load_dataset(_with_boxes(data, [[4, 4, 20, 28], [30, 6, 10, 18]]))
+
+    def test_out_of_image_box_refused(self, data: Path) -> None:
+        """A box outside its image by more than BOX_TOLERANCE raises ValueError instead of being scored."""
+        with pytest.raises(ValueError, match=r"outside the 48x32"):
+            load_dataset(_with_boxes(data, [[4, 4, 60, 28]]))
+
+    def test_rounding_overshoot_clipped_and_empty_dropped(self, data: Path) -> None:
+        """A sub-pixel overshoot is clipped; a zero-size box is dropped with a warning."""
+        with pytest.warns(UserWarning, match="zero-size"):
+            samples = load_dataset(_with_boxes(data, [[-0.5, 4, 48.5, 28], [5, 5, 5, 9]]))
+        assert samples[0].boxes.tolist() == [[0.0, 4.0, 48.0, 28.0]]
+
+    def test_corrupt_image(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """A non-image or truncated image gives a one-line message and exit 2 from objectir eval."""
+        good = (data / "images" / "b.png").read_bytes()
+        (data / "images" / "b.png").write_bytes(good[: len(good) // 3])
+        assert (
+            cli(str(data), "--methods", "scale", "--ratios", "0.5", "--out", str(tmp_path / "o"), "-q") == 2
+        )
+        err = capsys.readouterr().err
+        assert err.startswith("objectir eval: cannot read") and "b.png" in err and len(err.splitlines()) == 1
+        (data / "images" / "b.png").write_text("not an image")
+        assert (
+            cli(str(data), "--methods", "scale", "--ratios", "0.5", "--out", str(tmp_path / "o"), "-q") == 2
+        )
+        assert "not an image file" in capsys.readouterr().err
+
+    def test_16bit_image_scaled_not_clipped(self, data: Path) -> None:
+        """A 16-bit grey evaluation image loads as RGB uint8 of round(255 x / 65535), not white."""
+        ramp = np.tile(np.linspace(0, 65535, 48), (32, 1)).astype(np.uint16)
+        Image.fromarray(ramp).save(data / "images" / "a.png")
+        img = load_dataset(data)[0].load()
+        assert img.shape == (32, 48, 3) and img.dtype == np.uint8
+        np.testing.assert_array_equal(img[..., 0], np.round(ramp / 257).astype(np.uint8))
+
+    def test_unwritable_out_refused_before_the_run(
+        self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """--out under a file is refused at once with one line (not after the whole run)."""
+        (tmp_path / "f").write_text("")
+        assert cli(str(data), "--methods", "scale", "--out", str(tmp_path / "f" / "res"), "-q") == 2
+        assert "is a file, not a folder" in capsys.readouterr().err
 
 
 class TestRunMethod:

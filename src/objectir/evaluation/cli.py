@@ -8,6 +8,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from .._io import check_writable
 from .methods import _OBJECTIR, available_methods
 from .report import RESULT_FILES
 from .runner import DEFAULT_RATIOS, evaluate
@@ -35,6 +36,12 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     if existing and not args.force:
         print(f"objectir eval: refusing to overwrite {', '.join(existing)}; pass --force", file=sys.stderr)
         return 1
+    try:  # before the run, which can take minutes
+        for f in RESULT_FILES:
+            check_writable(out / f)
+    except OSError as err:
+        print(f"objectir eval: {err}", file=sys.stderr)
+        return 2
     avail = available_methods()
     if args.methods == "all":
         methods = [m for m in avail if avail[m] is None and (args.detected or not m.endswith("+det"))]
@@ -68,10 +75,14 @@ def _cmd_eval(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             command=command or f"objectir eval {args.data}",
         )
-    except (FileNotFoundError, ValueError) as err:
+    except (OSError, ValueError) as err:
         print(f"objectir eval: {err}", file=sys.stderr)
         return 2
-    paths = report.write(out, force=args.force)
+    try:
+        paths = report.write(out, force=args.force)
+    except OSError as err:
+        print(f"objectir eval: {err}", file=sys.stderr)
+        return 2
     if not args.quiet:
         print(report.table())
     for c in report.checks:

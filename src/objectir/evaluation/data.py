@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -20,7 +21,8 @@ class Sample:
     Attributes:
         name: file name (no folders), the key of published results.
         path: the image file.
-        boxes: ``(N, 4)`` float64 ``[x1, y1, x2, y2]`` input pixels (degenerate boxes dropped).
+        boxes: ``(N, 4)`` float64 ``[x1, y1, x2, y2]`` input pixels (zero-size boxes dropped
+            with a warning; inverted or out-of-image boxes are refused by :func:`load_dataset`).
         labels: one label per box (``""`` when the annotations have none).
         rel: the path relative to the data folder, as annotations name it (e.g. ``images/a.png``).
     """
@@ -32,11 +34,22 @@ class Sample:
     rel: str = ""
 
     def load(self) -> np.ndarray:
-        """The image as an ``(H, W, 3)`` uint8 array (alpha and palettes flattened to RGB)."""
-        from PIL import Image
+        """The image as an ``(H, W, 3)`` uint8 array (alpha dropped, palettes and grey as RGB).
 
-        with Image.open(self.path) as im:
-            return np.asarray(im.convert("RGB"))
+        Pixels are in the file's stored order (no EXIF rotation: the boxes were annotated on
+        them); 16-bit files are scaled to 8 bits (``round(255 x / 65535)``), not clipped.
+
+        Raises:
+            ValueError: the file is not an image, or is truncated or corrupt.
+        """
+        from .._io import read_image
+
+        arr, _ = read_image(self.path, orient=False)
+        if arr.dtype != np.uint8:
+            arr = np.round(arr * 255).astype(np.uint8)
+        if arr.ndim == 2:
+            arr = np.repeat(arr[:, :, None], 3, axis=2)
+        return np.ascontiguousarray(arr[:, :, :3])
 
 
 def _find_annotations(data: Path) -> Path:
@@ -86,9 +99,11 @@ def load_dataset(
 
     Raises:
         FileNotFoundError: no annotations, or an image they name is missing.
-        ValueError: an unreadable annotation file.
+        ValueError: an unreadable or malformed annotation file, an image file that is not an
+            image, or a box that is inverted (``x2 < x1`` or ``y2 < y1``) or lies outside its image
+            by more than :data:`BOX_TOLERANCE` pixels (a smaller overshoot is clipped). Zero-size
+            boxes are dropped with a warning.
     """
-    from ..cli import load_boxes_file
 
     root = Path(data)
     ann = Path(annotations) if annotations is not None else _find_annotations(root)
@@ -98,6 +113,85 @@ def load_dataset(
         raw = json.loads(ann.read_text())
     except (OSError, json.JSONDecodeError) as err:
         raise ValueError(f"cannot read annotations {ann}: {err}") from None
+    try:
+        entries = _entries(raw, ann)
+    except (KeyError, TypeError, AttributeError, IndexError) as err:
+        raise ValueError(
+            f"annotations {ann} are malformed ({type(err).__name__}: {err}); expected the retarget-dev "
+            "format, COCO or {file: [[x1, y1, x2, y2], ...]}"
+        ) from None
+    samples = []
+    for ref, boxes, labels in entries[: limit if limit is not None else None]:
+        path = _resolve_image(root, ref)
+        if path is None:
+            raise FileNotFoundError(
+                f"image {ref!r} named in {ann} is not in {root} (nor in {root / 'images'})"
+            )
+        arr, keep = _checked_boxes(boxes, ref, ann, _readable_size(path))
+        samples.append(
+            Sample(Path(ref).name, path, arr, [lb for lb, g in zip(labels, keep, strict=True) if g], ref)
+        )
+    return samples
+
+
+#: How far (pixels) an annotated box may overshoot its image before :func:`load_dataset` refuses
+#: it; a smaller overshoot (rounding in the annotation tool) is clipped to the image.
+BOX_TOLERANCE = 1.0
+
+
+def _readable_size(path: Path) -> tuple[int, int]:
+    """``(h, w)`` of an image file from its header, or a ValueError naming it."""
+    from PIL import Image, UnidentifiedImageError
+
+    try:
+        return _image_size(path)
+    except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as err:
+        if isinstance(err, PermissionError):
+            raise
+        raise ValueError(f"cannot read image {path}: not an image file ({err})") from None
+    except Image.DecompressionBombError as err:
+        raise ValueError(f"cannot read image {path}: {err}") from None
+
+
+def _checked_boxes(boxes: Any, ref: str, ann: Path, size: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
+    """An image's boxes as ``(N, 4)`` float64, checked against its ``size``, and which were kept."""
+    try:
+        arr = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    except (TypeError, ValueError):
+        raise ValueError(f"annotations {ann}: the boxes of {ref!r} must be [x1, y1, x2, y2] lists") from None
+    if not np.isfinite(arr).all():
+        raise ValueError(f"annotations {ann}: a box of {ref!r} holds NaN or inf")
+    h, w = size
+    inverted = (arr[:, 2] < arr[:, 0]) | (arr[:, 3] < arr[:, 1])
+    if inverted.any():
+        k = int(np.flatnonzero(inverted)[0])
+        raise ValueError(
+            f"annotations {ann}: box {k} of {ref!r}, {arr[k].tolist()}, is inverted (needs x2 > x1 and "
+            "y2 > y1, [x1, y1, x2, y2] pixels; COCO's [x, y, w, h] belongs in a COCO file)"
+        )
+    t = BOX_TOLERANCE
+    outside = (arr[:, 0] < -t) | (arr[:, 1] < -t) | (arr[:, 2] > w + t) | (arr[:, 3] > h + t)
+    if outside.any():
+        k = int(np.flatnonzero(outside)[0])
+        raise ValueError(
+            f"annotations {ann}: box {k} of {ref!r}, {arr[k].tolist()}, lies outside the {w}x{h} (WxH) "
+            f"image by more than {t:g} pixel; fix the annotation (or the image it names)"
+        )
+    arr = np.clip(arr, 0, [w, h, w, h])
+    keep = (arr[:, 2] > arr[:, 0]) & (arr[:, 3] > arr[:, 1])
+    if not keep.all():
+        warnings.warn(
+            f"annotations {ann}: dropped {int((~keep).sum())} zero-size box(es) of {ref!r}",
+            UserWarning,
+            stacklevel=4,
+        )
+    return arr[keep], keep
+
+
+def _entries(raw: Any, ann: Path) -> list[tuple[str, list[list[float]], list[str]]]:
+    """``(image reference, boxes, labels)`` per image of a parsed annotation file."""
+    from ..cli import load_boxes_file
+
     entries: list[tuple[str, list[list[float]], list[str]]] = []
     if (
         isinstance(raw, dict)
@@ -129,21 +223,7 @@ def load_dataset(
                 f"annotations {ann} hold one list of boxes; name each image's boxes ({{file: boxes}})"
             )
         entries = [(k, v, [""] * len(v)) for k, v in loaded.items()]
-    samples = []
-    for ref, boxes, labels in entries[: limit if limit is not None else None]:
-        path = _resolve_image(root, ref)
-        if path is None:
-            raise FileNotFoundError(
-                f"image {ref!r} named in {ann} is not in {root} (nor in {root / 'images'})"
-            )
-        arr = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-        good = (arr[:, 2] > arr[:, 0]) & (arr[:, 3] > arr[:, 1])
-        samples.append(
-            Sample(
-                Path(ref).name, path, arr[good], [lb for lb, g in zip(labels, good, strict=True) if g], ref
-            )
-        )
-    return samples
+    return entries
 
 
 @dataclass

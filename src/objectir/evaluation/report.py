@@ -257,18 +257,24 @@ class EvalReport:
     def write(self, out: str | os.PathLike[str], *, force: bool = False) -> list[Path]:
         """Write ``results.json``, ``results.csv`` and ``table.md`` into ``out``.
 
+        Each file is written atomically (a temporary file renamed over it).
+
         Raises:
             FileExistsError: one of them exists and ``force`` is false.
+            OSError: ``out`` cannot be written (a file in its place, no permission).
         """
+        from .._io import check_writable, write_text
+
         folder = Path(out)
         paths = [folder / f for f in RESULT_FILES]
         existing = [str(p) for p in paths if p.exists()]
         if existing and not force:
             raise FileExistsError(f"refusing to overwrite {', '.join(existing)}; pass --force (force=True)")
-        folder.mkdir(parents=True, exist_ok=True)
-        paths[0].write_text(json.dumps(self.to_json(), indent=1) + "\n")
-        paths[1].write_text(self.csv())
-        paths[2].write_text(self.table())
+        for p in paths:
+            check_writable(p)
+        texts = [json.dumps(self.to_json(), indent=1) + "\n", self.csv(), self.table()]
+        for p, text in zip(paths, texts, strict=True):
+            write_text(p, text, overwrite=force)  # atomic: a failed write keeps the old file
         return paths
 
 
