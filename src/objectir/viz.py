@@ -342,7 +342,8 @@ def side_by_side(
 def save_image(tensor: Tensor, path: str | os.PathLike[str]) -> None:
     """Write an image tensor to a PNG or JPEG file with PIL.
 
-    Values are quantised to 8 bits by rounding; nothing is rescaled.
+    Values are quantised to 8 bits by rounding; nothing is rescaled. The file is written
+    atomically (a temporary file renamed over ``path``); JPEG at quality 95.
 
     Args:
         tensor: ``(C, H, W)`` or ``(1, C, H, W)`` floating in [0, 1]; ``C`` 1 (mode ``L``),
@@ -362,7 +363,7 @@ def save_image(tensor: Tensor, path: str | os.PathLike[str]) -> None:
         >>> Image.open(path).size, Image.open(path).mode
         ((24, 16), 'RGB')
     """
-    from PIL import Image
+    from ._io import write_image
 
     img, _ = _check_image(tensor, "tensor")
     if img.shape[0] != 1:
@@ -386,4 +387,4 @@ def save_image(tensor: Tensor, path: str | os.PathLike[str]) -> None:
             f"tensor must hold values in [0, 1], got [{lo:.4g}, {hi:.4g}]; clip it with tensor.clamp(0, 1)"
         )
     arr = (data.clamp(0, 1) * 255).round().to(torch.uint8).permute(1, 2, 0).cpu().numpy()
-    Image.fromarray(arr[..., 0] if c == 1 else arr).save(path)  # mode L, RGB or RGBA from the shape
+    write_image(path, arr[..., 0] if c == 1 else arr)  # mode L, RGB or RGBA from the shape; atomic
