@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib
 import json
 from pathlib import Path
 
@@ -164,3 +165,354 @@ class TestImportanceOption:
                 ]
             )
             assert code == 0 and Image.open(out).size == (30, 40)
+
+
+# --------------------------------------------------------------------------- safe with real files
+def _run(argv: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
+    """Exit code, stdout and stderr of ``objectir ARGV`` (argparse errors included)."""
+    try:
+        code = main(argv)
+    except SystemExit as exc:
+        code = int(exc.code or 0)
+    captured = capsys.readouterr()
+    return code, captured.out, captured.err
+
+
+def _one_line(err: str, *pieces: str) -> None:
+    """The error is one line ``objectir <cmd>: ...`` holding ``pieces``, with no traceback."""
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert lines[0].startswith("objectir ") and "Traceback" not in err
+    for piece in pieces:
+        assert piece in lines[0], (piece, lines[0])
+
+
+def _retarget(*args: str) -> list[str]:
+    return ["retarget", *args, "--detector", "none", "-q"]
+
+
+class TestNoDataLoss:
+    def test_rgba_to_jpeg_keeps_old_file(
+        self, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        """RGBA to an existing JPEG with --force is refused before computing; the old file stays."""
+        logo = tmp_path / "logo.png"
+        Image.fromarray(np.full((20, 30, 4), 200, np.uint8)).save(logo)
+        old = tmp_path / "old.jpg"
+        old.write_bytes(b"precious")
+        rt = importlib.import_module("objectir.retarget")  # the module, not objectir.retarget()
+        monkeypatch.setattr(rt, "retarget", lambda *a, **k: pytest.fail("computed before the check"))
+        code, _, err = _run(_retarget(str(logo), "-o", str(old), "--ratio", "0.5", "--force"), capsys)
+        assert code == 2 and old.read_bytes() == b"precious"
+        _one_line(err, "alpha", "JPEG")
+        assert sorted(p.name for p in tmp_path.iterdir()) == ["logo.png", "old.jpg"]
+
+    def test_failed_write_keeps_existing_png(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        """A save that fails midway leaves the existing output untouched (no truncated PNG)."""
+        out = tmp_path / "out.png"
+        Image.fromarray(np.zeros((5, 5, 3), np.uint8)).save(out)
+        before = out.read_bytes()
+
+        def failing_save(self, fp, format=None, **params):
+            Path(fp).write_bytes(before[:20])
+            raise OSError("No space left on device")
+
+        monkeypatch.setattr(Image.Image, "save", failing_save)
+        code, _, err = _run(_retarget(str(photo), "-o", str(out), "--ratio", "0.5", "--force"), capsys)
+        assert code == 2 and out.read_bytes() == before
+        _one_line(err, "No space left")
+        assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+    def test_folder_show_mesh_refuses_overwrite(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """Folder mode with --show-mesh DIR refuses to replace existing overlays without --force."""
+        src, dst, meshes = tmp_path / "src", tmp_path / "dst", tmp_path / "meshes"
+        src.mkdir()
+        meshes.mkdir()
+        for k in range(2):
+            Image.open(photo).save(src / f"img{k}.png")
+        (meshes / "img1.png").write_bytes(b"keep")
+        args = _retarget(str(src), "-o", str(dst), "--ratio", "0.5", "--show-mesh", str(meshes))
+        code, _, err = _run(args, capsys)
+        assert code == 1 and (meshes / "img1.png").read_bytes() == b"keep"
+        _one_line(err, "refusing to overwrite", "img1.png", "--force")
+        assert not dst.exists()
+        assert _run([*args, "--force"], capsys)[0] == 0
+        assert Image.open(meshes / "img1.png").size[1] == 40
+
+    def test_output_and_overlay_clash(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """-o and --show-mesh naming the same file is refused."""
+        out = tmp_path / "o.png"
+        code, _, err = _run(
+            _retarget(str(photo), "-o", str(out), "--ratio", "0.5", "--show-mesh", str(out)), capsys
+        )
+        assert code == 2 and not out.exists()
+        _one_line(err, "same file")
+
+
+class TestImageFiles:
+    def test_16bit_grey_png(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """A 16-bit grey PNG comes out as a 16-bit grey PNG with the input's values, not white."""
+        ramp = np.tile(np.linspace(1000, 60000, 60), (40, 1)).astype(np.uint16)
+        src = tmp_path / "g16.png"
+        Image.fromarray(ramp).save(src)
+        out = tmp_path / "o.png"
+        assert (
+            _run(_retarget(str(src), "-o", str(out), "--ratio", "0.5", "--method", "scale"), capsys)[0] == 0
+        )
+        im = Image.open(out)
+        got = np.asarray(im).astype(np.float64)
+        assert im.mode == "I;16" and got.shape == (40, 30)
+        assert abs(got.mean() - ramp.mean()) < 300 and got.max() < 62000 and got.min() > 500
+
+    def test_16bit_rgb_png(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """A 16-bit RGB PNG is read at full depth and written back as 16-bit RGB."""
+        from objectir._io import _png16, read_image
+
+        u = (np.random.default_rng(1).random((40, 60, 3)) * 65535).astype(np.uint16)
+        src = tmp_path / "c16.png"
+        src.write_bytes(_png16(u, None, None))
+        out = tmp_path / "o.png"
+        assert _run(_retarget(str(src), "-o", str(out), "--ratio", "1", "--method", "scale"), capsys)[0] == 0
+        got, info = read_image(out)
+        assert info.bits == 16 and got.shape == (40, 60, 3)
+        assert np.abs(got * 65535 - u).max() < 2  # same size: the scaling warp is the identity
+
+    def test_jpeg_quality(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """JPEG output is quality 95 by default, the input's quality for a JPEG, or --quality."""
+        from objectir._io import _ijg_table
+
+        def table(p: Path) -> list[int]:
+            return list(Image.open(p).quantization[0])
+
+        a, b, c = tmp_path / "a.jpg", tmp_path / "b.jpg", tmp_path / "c.jpg"
+        assert _run(_retarget(str(photo), "-o", str(a), "--ratio", "0.5"), capsys)[0] == 0
+        assert table(a) == _ijg_table(95).tolist()
+        Image.open(photo).save(tmp_path / "in.jpg", quality=70)
+        assert _run(_retarget(str(tmp_path / "in.jpg"), "-o", str(b), "--ratio", "0.5"), capsys)[0] == 0
+        assert table(b) == _ijg_table(70).tolist()
+        assert _run(_retarget(str(photo), "-o", str(c), "--ratio", "0.5", "--quality", "40"), capsys)[0] == 0
+        assert table(c) == _ijg_table(40).tolist()
+
+    def test_icc_exif_orientation(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """A portrait tagged orientation 6 is processed upright; ICC and EXIF are kept, orientation 1."""
+        from PIL import ImageCms
+
+        icc = ImageCms.ImageCmsProfile(ImageCms.createProfile("sRGB")).tobytes()
+        stored = np.zeros((40, 60, 3), np.uint8)  # landscape as stored, portrait when shown
+        stored[:, :30] = 255
+        im = Image.fromarray(stored)
+        exif = im.getexif()
+        exif[0x0112] = 6
+        exif[0x010F] = "Canon"
+        src = tmp_path / "portrait.jpg"
+        im.save(src, exif=exif.tobytes(), icc_profile=icc, quality=95)
+        out = tmp_path / "o.jpg"
+        assert _run(_retarget(str(src), "-o", str(out), "--height-ratio", "0.5"), capsys)[0] == 0
+        res = Image.open(out)
+        assert res.size == (40, 30)  # upright 60x40 (h x w) -> height halved
+        assert res.info.get("icc_profile") == icc
+        assert res.getexif().get(0x0112) == 1 and res.getexif().get(0x010F) == "Canon"
+
+    def test_grey_stays_grey_and_alpha_is_warped(
+        self, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """Grey input is written as grey (L); RGBA keeps its alpha, warped with the image."""
+        grey = tmp_path / "g.png"
+        Image.fromarray(np.tile(np.arange(60, dtype=np.uint8) * 4, (40, 1))).save(grey)
+        assert _run(_retarget(str(grey), "-o", str(tmp_path / "g.jpg"), "--ratio", "0.5"), capsys)[0] == 0
+        assert Image.open(tmp_path / "g.jpg").mode == "L"
+        rgba = np.full((40, 60, 4), 128, np.uint8)
+        rgba[:, :30, 3] = 0
+        rgba[:, 30:, 3] = 255
+        Image.fromarray(rgba).save(tmp_path / "logo.png")
+        out = tmp_path / "logo_o.png"
+        assert (
+            _run(
+                _retarget(str(tmp_path / "logo.png"), "-o", str(out), "--ratio", "0.5", "--method", "scale"),
+                capsys,
+            )[0]
+            == 0
+        )
+        alpha = np.asarray(Image.open(out))[..., 3]
+        assert Image.open(out).mode == "RGBA" and alpha.shape == (40, 30)
+        assert alpha[:, :13].max() == 0 and alpha[:, 17:].min() == 255
+
+
+class TestOneLineErrors:
+    @pytest.mark.parametrize(
+        ("extra", "piece"),
+        [
+            (["--height-ratio", "0"], "--height-ratio"),
+            (["--ratio", "-1"], "--ratio"),
+            (["--ratio", "0.5", "--grid", "0"], "--grid"),
+            (["--size", "0x5"], "--size"),
+            (["--ratio", "0.5", "--quality", "0"], "--quality"),
+            (["--ratio", "0.5", "--method", "magic"], "net+refine"),
+            (["--ratio", "1e6"], "max_pixels"),
+            (["--ratio", "1e300"], "too large"),
+        ],
+    )
+    def test_bad_options(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], extra: list[str], piece: str
+    ) -> None:
+        """Bad option values exit 2 with one line naming the option, and no output file."""
+        out = tmp_path / "o.png"
+        code, _, err = _run(["retarget", str(photo), "-o", str(out), *extra], capsys)
+        assert code == 2 and not out.exists()
+        _one_line(err, "objectir retarget:", piece)
+
+    def test_bad_files(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """Truncated and non-image inputs, unknown extensions, a file as parent, malformed --boxes."""
+        trunc = tmp_path / "t.png"
+        trunc.write_bytes(photo.read_bytes()[:120])
+        text = tmp_path / "n.png"
+        text.write_text("not an image")
+        boxes = tmp_path / "b.json"
+        boxes.write_text("{not json")
+        mapped = tmp_path / "m.json"
+        mapped.write_text(json.dumps({"in.png": [[1, 2, "x", 4]]}))
+        cases = [
+            ([str(trunc), "-o", str(tmp_path / "o.png")], "truncated"),
+            ([str(text), "-o", str(tmp_path / "o.png")], "not an image"),
+            ([str(photo), "-o", str(tmp_path / "o.xyz")], "'.xyz'"),
+            ([str(photo), "-o", str(photo / "o.png")], "is a file, not a folder"),
+            ([str(photo), "-o", str(tmp_path / "o.png"), "--boxes", str(boxes)], "--boxes"),
+            ([str(photo), "-o", str(tmp_path / "o.png"), "--boxes", str(mapped)], "4 numbers"),
+        ]
+        for args, piece in cases:
+            code, _, err = _run(_retarget(*args, "--ratio", "0.5"), capsys)
+            assert code == 2, (args, err)
+            _one_line(err, "objectir retarget:", piece)
+        assert not (tmp_path / "o.png").exists()
+
+    def test_unwritable_folder(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        """An output folder without write permission is reported before any work."""
+        import os
+
+        monkeypatch.setattr(os, "access", lambda path, mode: False)
+        code, _, err = _run(_retarget(str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5"), capsys)
+        assert code == 2
+        _one_line(err, "not writable")
+
+    def test_yolo_without_path(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """--detector yolo without a weights path points at yolo:PATH."""
+        argv = ["retarget", str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5", "--detector", "yolo"]
+        code, _, err = _run(argv, capsys)
+        assert code == 2
+        _one_line(err, "yolo:PATH")
+
+    def test_folder_continues_past_bad_files(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """In folder mode a bad file is reported and skipped; the rest are written; exit 2 with a count."""
+        src, dst = tmp_path / "src", tmp_path / "dst"
+        src.mkdir()
+        Image.open(photo).save(src / "a.png")
+        (src / "b.png").write_bytes(photo.read_bytes()[:120])
+        (src / "c.png").write_text("text")
+        Image.open(photo).save(src / "d.png")
+        code, _, err = _run(_retarget(str(src), "-o", str(dst), "--ratio", "0.5"), capsys)
+        assert code == 2
+        assert sorted(p.name for p in dst.iterdir()) == ["a.png", "d.png"]
+        lines = [ln for ln in err.splitlines() if ln.startswith("objectir retarget:")]
+        assert len(lines) == 3 and "b.png" in lines[0] and "c.png" in lines[1]
+        assert "2 of 4 images failed" in lines[2] and "Traceback" not in err
+
+
+class TestSmallerItems:
+    def test_size_printout_is_h_by_w(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """--size 30x45 (HxW) is printed as HxW, like the option, for input and output."""
+        argv = [
+            "retarget",
+            str(photo),
+            "-o",
+            str(tmp_path / "o.png"),
+            "--size",
+            "30x45",
+            "--detector",
+            "none",
+        ]
+        code, out, _ = _run(argv, capsys)
+        assert code == 0 and "(40x60)" in out and "(30x45)" in out and "HxW" in out
+        assert Image.open(tmp_path / "o.png").size == (45, 30)
+
+    def test_detector_none_is_not_detected(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """--detector none says so instead of '(detected)'."""
+        argv = ["retarget", str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5", "--detector", "none"]
+        code, out, _ = _run(argv, capsys)
+        assert code == 0 and "(detected)" not in out and "--detector none" in out
+
+    def test_method_choices_follow_methods(self, capsys: pytest.CaptureFixture[str]) -> None:
+        """--method's help and choices are objectir.retarget.METHODS."""
+        from objectir.retarget import METHODS
+
+        code, out, _ = _run(["retarget", "--help"], capsys)
+        assert code == 0
+        assert "{" + ",".join(METHODS) + "}" in out.replace("\n", "").replace(" ", "")
+
+    def test_scale_runs_no_detector(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """--method scale never calls the detector."""
+        from objectir.detect import register_detector
+
+        def boom(image):
+            raise AssertionError("detector called")
+
+        register_detector("boom-cli-test", lambda: boom, overwrite=True)
+        argv = ["retarget", str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5"]
+        assert _run([*argv, "--method", "scale", "--detector", "boom-cli-test"], capsys)[0] == 0
+
+
+@pytest.fixture
+def weights(tmp_path: Path) -> Path:
+    """A copy of the shipped weights file (a valid export input), without its sidecar."""
+    from objectir.models import DEFAULT
+
+    p = tmp_path / "W.pt"
+    p.write_bytes(DEFAULT.path.read_bytes())
+    return p
+
+
+class TestExportSafety:
+    def test_refuses_json_output(
+        self, weights: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """export -o model.json is refused: the weights would be replaced by their own metadata."""
+        code, _, err = _run(["export", str(weights), "-o", str(tmp_path / "model.json")], capsys)
+        assert code == 2 and not (tmp_path / "model.json").exists()
+        _one_line(err, "objectir export:", ".json")
+
+    def test_sidecar_not_replaced_without_force(
+        self, weights: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """An unrelated notes.json next to -o notes.pt is kept unless --force."""
+        notes = tmp_path / "notes.json"
+        notes.write_text("my notes")
+        argv = ["export", str(weights), "-o", str(tmp_path / "notes.pt")]
+        code, _, err = _run(argv, capsys)
+        assert code == 1 and notes.read_text() == "my notes" and not (tmp_path / "notes.pt").exists()
+        _one_line(err, "refusing to overwrite", "notes.json", "--force")
+        assert _run([*argv, "--force"], capsys)[0] == 0
+        meta = json.loads(notes.read_text())
+        assert meta["file"] == "notes.pt" and len(meta["sha256"]) == 64
+
+    def test_garbage_checkpoint(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """A checkpoint that is not a torch file gives a one-line error."""
+        bad = tmp_path / "bad.pt"
+        bad.write_bytes(b"garbage" * 10)
+        code, _, err = _run(["export", str(bad), "-o", str(tmp_path / "o.pt")], capsys)
+        assert code == 2
+        _one_line(err, "objectir export:", "bad.pt")

@@ -301,6 +301,24 @@ class TestRoundTrip:
         np.testing.assert_array_equal(from_tensor(t, spec), img)
 
 
+class TestSixteenBit:
+    @pytest.mark.parametrize("shape", [(5, 7), (5, 7, 3), (5, 7, 4)])
+    def test_float32_from_16bit_round_trips_exactly(self, shape):
+        """16-bit data scaled to float32 (k / 65535, as objectir's file reader gives it) survives the
+        boundary: round(65535 x) of the result gives back every 16-bit value."""
+        u = np.random.default_rng(RNG_SEED).integers(0, 65536, size=shape, dtype=np.uint16)
+        arr = u.astype(np.float32) / 65535
+        t, spec = to_tensor(arr)
+        back = from_tensor(t, spec)
+        assert back.dtype == np.float32
+        np.testing.assert_array_equal(np.round(back * 65535).astype(np.uint16), u)
+
+    def test_16bit_pil_refused_with_scaling_hint(self):
+        """A PIL I;16 image is still refused (no silent rescaling), with the explicit scaling to use."""
+        with pytest.raises(TypeError, match="65535"):
+            to_tensor(Image.new("I;16", (4, 4)))
+
+
 class TestErrors:
     @pytest.mark.parametrize(
         "dtype", [np.int16, np.uint16, np.int64, np.bool_, np.complex64, np.uint32, object]
