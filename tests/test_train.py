@@ -239,6 +239,21 @@ class TestCli:
         )
         assert (tmp_path / "core.ts").stat().st_size > 0
 
+    def test_refuses_to_start_over_an_earlier_run(self, tmp_path, capsys) -> None:
+        """A new run into an --out that holds last.pt is refused (exit 1, checkpoint kept) unless
+        --resume auto or --force."""
+        data = _tiny_folder(tmp_path / "data", n=2, size=(24, 32))
+        args = ["train", "--arch", "objectir_small", "--folder", str(data), "--folder-boxes"]
+        args += [str(data / "boxes.json"), "--input-size", "24x32", "--batch-size", "2", "--max-steps", "1"]
+        args += ["--out", str(tmp_path / "run"), "-q"]
+        assert cli_main(args) == 0
+        before = (tmp_path / "run" / "last.pt").read_bytes()
+        assert cli_main(args) == 1
+        err = capsys.readouterr().err
+        assert err.startswith("objectir train:") and "--resume auto" in err and "--force" in err
+        assert (tmp_path / "run" / "last.pt").read_bytes() == before
+        assert cli_main([*args, "--force"]) == 0
+
     def test_export_missing_file(self, tmp_path, capsys) -> None:
         """Exporting a missing checkpoint fails with exit code 2 and a message."""
         assert cli_main(["export", str(tmp_path / "nope.pt"), "-o", str(tmp_path / "w.pt")]) == 2

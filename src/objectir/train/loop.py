@@ -112,6 +112,9 @@ class TrainConfig:
         threads: ``torch.set_num_threads`` (``None``: unchanged).
         check_sync: at the end, compare the parameters of all ranks (written to summary.json).
         quiet: no progress bar.
+        force: start a new run even though ``out`` holds one (its ``last.pt`` and ``log.csv`` are
+            then replaced); without it, that raises ``FileExistsError`` (``resume="auto"``
+            continues the run instead).
     """
 
     arch: str = "objectir_net"
@@ -158,6 +161,7 @@ class TrainConfig:
     threads: int | None = None
     check_sync: bool = False
     quiet: bool = False
+    force: bool = False
 
     def __post_init__(self) -> None:
         for name in ("grid", "input_size", "crop", "box_area", "ratios", "axes"):
@@ -353,6 +357,12 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         train(TrainConfig(arch="objectir_small", synthetic=64, max_steps=20, out="runs/try"))
     """
     rank, world, local = _dist_env()
+    previous = Path(cfg.out) / "last.pt"
+    if previous.exists() and not cfg.resume and not cfg.force:
+        raise FileExistsError(
+            f"{previous} exists (an earlier run); pass --resume auto to continue it, or --force to start "
+            "over and replace it"
+        )
     device = _device(cfg, local)
     if cfg.threads:
         torch.set_num_threads(cfg.threads)
@@ -717,8 +727,13 @@ def _cmd_train(args: argparse.Namespace) -> int:
         threads=args.threads,
         check_sync=args.check_sync,
         quiet=args.quiet,
+        force=args.force,
     )
-    summary = train(cfg)
+    try:
+        summary = train(cfg)
+    except FileExistsError as err:
+        print(f"objectir train: {err}", file=sys.stderr)
+        return 1
     if int(os.environ.get("RANK", "0")) == 0 and not args.quiet:
         print(
             f"objectir train: {summary['steps']} steps in {summary['seconds']} s; "
@@ -841,6 +856,7 @@ def register(subparsers: Any) -> None:
     g.add_argument("--threads", type=int)
     g.add_argument("--check-sync", action="store_true", help="compare parameters across ranks at the end")
     g.add_argument("-q", "--quiet", action="store_true")
+    g.add_argument("--force", action="store_true", help="start over in an --out that holds an earlier run")
     p.set_defaults(func=_cmd_train)
 
     e = subparsers.add_parser("export", help="export a trained model (weights file or TorchScript)")
