@@ -48,7 +48,8 @@ class AxisConfig:
         max_scale: largest scale of a cell when enlarging.
         crop: largest fraction of the axis that may be cropped (both ends together) when
             reducing; 0 disables the crop operator.
-        crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1).
+        crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1): 2 crops only
+            margins much plainer than what lies between.
         saliency: weight of the saliency map (:func:`objectir.detect.saliency_map`) of a cell.
         contrast: exponent on the resistances (relative to the largest) before the floor is
             added: above 1, plain cells give way before anything else does, as seams do.
@@ -64,7 +65,7 @@ class AxisConfig:
     min_scale: float = 0.05
     max_scale: float = 2.5
     crop: float = 0.15
-    crop_cost: float = 1.0
+    crop_cost: float = 2.0
     saliency: float = 5.0
     contrast: float = 4.0
 
