@@ -160,3 +160,21 @@ class TestNetworkFallback:
                 img, 0.5, boxes=[], method="net", importance=torch.ones(40, 60) * 0.5, return_result=True
             )
         assert res.method == "solver"
+
+
+class TestCropKeepsGrid:
+    def test_cropped_mesh_has_full_grid(self) -> None:
+        """A crop splits output cells instead of dropping columns: the grid stays (lines, cells)."""
+        img = torch.full((1, 3, 40, 120), 0.5)
+        img[..., :, 20:] = torch.rand(1, 3, 40, 100, generator=torch.Generator().manual_seed(0))
+        src, tgt, info = solve_axis_mesh(img, torch.zeros(0, 4), (40, 60), AxisConfig(crop_cost=0.5))
+        assert info["crop"][0] > 0 and src.grid == tgt.grid == (8, 64)
+        assert float(src.vertices[0, 0, 0, 0]) == pytest.approx(info["crop"][0])
+
+    def test_batch_with_different_crops(self) -> None:
+        """Items cropped differently still form one batch."""
+        a = torch.full((1, 3, 40, 120), 0.5)
+        a[..., :, 20:] = torch.rand(1, 3, 40, 100, generator=torch.Generator().manual_seed(0))
+        b = torch.rand(1, 3, 40, 120, generator=torch.Generator().manual_seed(1))
+        res = objectir.retarget(torch.cat([a, b]), 0.5, return_result=True)
+        assert res.tensor.shape == (2, 3, 40, 60) and res.source_mesh.batch_size == 2

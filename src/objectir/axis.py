@@ -254,15 +254,22 @@ def axis_scales(
     return best_c, (a, b), best_e
 
 
-def _lines(start: float, end: float, scales: np.ndarray, out_len: float) -> tuple[Tensor, Tensor]:
-    """Vertex coordinates of the input cells on ``[start, end]`` and of their output cells."""
+def _lines(start: float, end: float, scales: np.ndarray, out_len: float, cells: int) -> tuple[Tensor, Tensor]:
+    """Vertex coordinates of the input cells on ``[start, end]`` and of their output cells.
+
+    When a crop left fewer than ``cells`` cells, the widest output cells are split in two (the
+    map is linear across a cell, so it is unchanged): every mesh of a batch keeps ``cells``.
+    """
     n = scales.shape[0]
-    src = torch.linspace(start, end, n + 1, dtype=torch.float64)
-    widths = torch.as_tensor(scales, dtype=torch.float64)
-    dst = torch.cat([widths.new_zeros(1), widths.cumsum(0)])
-    dst = dst * (out_len / float(dst[-1]))
+    src = np.linspace(start, end, n + 1)
+    dst = np.concatenate([[0.0], np.cumsum(np.asarray(scales, dtype=np.float64))])
+    dst = dst * (out_len / dst[-1])
+    while src.shape[0] < cells + 1:
+        j = int(np.argmax(np.diff(dst)))
+        src = np.insert(src, j + 1, 0.5 * (src[j] + src[j + 1]))
+        dst = np.insert(dst, j + 1, 0.5 * (dst[j] + dst[j + 1]))
     dst[0], dst[-1] = 0.0, float(out_len)
-    return src, dst
+    return torch.as_tensor(src), torch.as_tensor(dst)
 
 
 def solve_axis_mesh(
@@ -315,7 +322,7 @@ def solve_axis_mesh(
         cell = n_in / cfg.cells
         start, end = ca * cell, n_in - cb * cell
         # the kept cells were solved in units of an input cell; rescale to the kept window
-        axes[axis] = _lines(start, end, scales, n_out)
+        axes[axis] = _lines(start, end, scales, n_out, cfg.cells)
         crop[2 * (1 - axis)], crop[2 * (1 - axis) + 1] = start, n_in - end
         info[f"scales_{'x' if axis == 1 else 'y'}"] = scales.tolist()
     (sx, dx), (sy, dy) = axes[1], axes[0]
