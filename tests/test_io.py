@@ -288,6 +288,13 @@ class TestReadImage:
         with pytest.raises(ValueError, match="folder"):
             read_image(tmp_path)
 
+    def test_decompression_bomb(self, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+        """An image past Pillow's pixel guard raises ValueError naming the guard, not a traceback."""
+        Image.fromarray(_rgb(12, 16)).save(tmp_path / "a.png")
+        monkeypatch.setattr(Image, "MAX_IMAGE_PIXELS", 50)
+        with pytest.raises(ValueError, match="MAX_IMAGE_PIXELS"):
+            read_image(tmp_path / "a.png")
+
 
 class TestWriteImage:
     @pytest.mark.parametrize("shape", [(10, 14), (10, 14, 3), (10, 14, 4)])

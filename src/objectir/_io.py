@@ -289,12 +289,10 @@ def read_image(path: str | os.PathLike[str], *, orient: bool = True) -> tuple[np
             raise ValueError(f"cannot read {path}: it is a folder, not an image file")
         raise FileNotFoundError(f"{path} does not exist")
     try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("error", Image.DecompressionBombWarning)
-            with Image.open(path) as im:
-                arr, info = _decode(im, path)
-                exif = im.getexif()
-    except (Image.DecompressionBombWarning, Image.DecompressionBombError) as err:
+        with Image.open(path) as im:
+            arr, info = _decode(im, path)
+            exif = im.getexif()
+    except Image.DecompressionBombError as err:
         raise ValueError(
             f"cannot read {path}: {err} (Pillow's guard against decompression bombs; raise "
             "PIL.Image.MAX_IMAGE_PIXELS if the file is trusted)"
