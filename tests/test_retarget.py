@@ -453,6 +453,17 @@ class TestGradients:
         assert boxes.grad is not None and float(boxes.grad.abs().sum()) > 0
         assert img.grad is not None and float(img.grad.abs().sum()) > 0
 
+    @pytest.mark.parametrize("method", ["auto", "axis", "solver", "net", "net+refine", "scale"])
+    @pytest.mark.parametrize("size", [(60, 40), (60, 120)])
+    def test_every_method_backpropagates(self, method, size) -> None:
+        """Every method runs on an image and boxes that require grad; backward reaches both (the
+        solver's and the axis method's meshes are constants: through the warp and map_boxes)."""
+        img = torch.rand(1, 3, 60, 80, requires_grad=True)
+        boxes = torch.tensor([[10.0, 12.0, 30.0, 40.0]], requires_grad=True)
+        res = Retargeter(detector=None)(img, size, [boxes], method=method)
+        (res.tensor.sum() + res.mapped_boxes[0].sum()).backward()
+        assert float(img.grad.abs().sum()) > 0 and float(boxes.grad.abs().sum()) > 0
+
     def test_retarget_is_inference_by_default(self) -> None:
         """retarget() runs under no_grad: the result carries no graph even for an input that requires grad."""
         img, boxes, _, r = self._setup()
@@ -511,6 +522,39 @@ class TestThreads:
             r(torch.rand(1, 1, 8, 12, dtype=torch.float64), (8, 7))
             assert seen == [1] and net.threads == [1]
             assert torch.get_num_threads() == 2
+        finally:
+            torch.set_num_threads(before)
+
+    def test_warp_and_conversions_on_warp_threads(self, monkeypatch) -> None:
+        """The full-resolution warp and retarget()'s conversions run on warp_threads (1 by default);
+        warp_threads=None leaves them on the caller's setting."""
+        import sys
+
+        seen: list[tuple[str, int]] = []
+
+        class Recording(objectir.Warper):
+            def forward(self, *args, **kwargs):
+                seen.append(("warp", torch.get_num_threads()))
+                return super().forward(*args, **kwargs)
+
+        rt = sys.modules["objectir.retarget"]
+        real_from = rt.from_tensor
+
+        def from_tensor(*args, **kwargs):
+            seen.append(("from_tensor", torch.get_num_threads()))
+            return real_from(*args, **kwargs)
+
+        monkeypatch.setattr(rt, "from_tensor", from_tensor)
+        img = _scene()[0]
+        before = torch.get_num_threads()
+        torch.set_num_threads(2)
+        try:
+            retarget(img, 0.5, boxes=[], retargeter=Retargeter(detector=None, warper=Recording()))
+            assert seen == [("warp", 1), ("from_tensor", 1)] and torch.get_num_threads() == 2
+            seen.clear()
+            r = Retargeter(detector=None, warper=Recording(), warp_threads=None)
+            retarget(img, 0.5, boxes=[], retargeter=r)
+            assert seen == [("warp", 2), ("from_tensor", 2)]
         finally:
             torch.set_num_threads(before)
 

@@ -392,9 +392,16 @@ class Retargeter(nn.Module):
         work_area: pixel area of the working resolution (default 224 * 224).
         enlargement: ``"inverse"`` (the paper's inverse deformation) or ``"forward"``.
         antialias: prefilter the input before a downscaling warp.
-        solver_threads: torch threads while solving at working resolution (its tensors
-            are tiny and run fastest, and most steadily, on one thread); the previous
-            setting is restored afterwards. ``None`` leaves torch's setting alone.
+        solver_threads: torch intra-op threads for the work at working resolution: object
+            detection, the network or the solver (tiny tensors, fastest and steadiest on one
+            thread). The calling thread's setting is restored afterwards; ``None`` leaves
+            torch's setting alone.
+        warp_threads: torch threads for the full-resolution work: antialiasing, the warp,
+            mapping the boxes (and :func:`retarget`'s image conversions). One thread (default)
+            is about 10 ms slower per 1024 x 683 photo than two on an idle 2-core machine, but
+            stays as fast when other processes keep the cores busy, where torch's default of
+            one thread per core slows the call down about tenfold (``docs/benchmarks.md``,
+            "Speed under load"). ``None`` uses torch's setting: faster on many idle cores.
 
     Example:
         >>> r = Retargeter(detector=None)
@@ -415,6 +422,7 @@ class Retargeter(nn.Module):
         enlargement: str = "inverse",
         antialias: bool = True,
         solver_threads: int | None = 1,
+        warp_threads: int | None = 1,
         axis: AxisConfig | None = None,
         faces: bool = True,
     ) -> None:
@@ -434,6 +442,7 @@ class Retargeter(nn.Module):
         self.enlargement = enlargement
         self.antialias = antialias
         self.solver_threads = solver_threads
+        self.warp_threads = warp_threads
         self.axis = axis or AxisConfig()
         self.faces = bool(faces)
 
@@ -478,12 +487,12 @@ class Retargeter(nn.Module):
     ) -> tuple[Mesh, Mesh, dict[str, Any]]:
         """Full-resolution ``(source, target)`` meshes for ``image`` ``(B, C, H, W)`` -> ``size``.
 
-        ``method``: ``"solver"`` (the per-image solver), ``"net"`` (the model, or the shipped
-        network when none is set), ``"net+refine"`` (the network's mesh as the starting point
-        of the solver's refinement), ``"auto"`` (the model if one is set; otherwise the shipped
-        network if it met the quality bar, see :func:`_auto_uses_net`, else the solver) or
-        ``"scale"``. ``importance``: optional ``(B, 1, H, W)`` soft importance in [0, 1] (solver
-        and refinement only).
+        ``method``: ``"auto"`` (the default; what it runs is written in one place,
+        "What "auto" runs" in ``docs/retargeting.md``), ``"axis"`` (the axis-aligned method),
+        ``"solver"`` (the per-image solver), ``"net"`` (the model, or the shipped network when
+        none is set), ``"net+refine"`` (the network's mesh as the starting point of the
+        solver's refinement) or ``"scale"``. ``importance``: optional ``(B, 1, H, W)`` soft
+        importance in [0, 1] (solver and refinement only).
         """
         b, _, h, w = image.shape
         h2, w2 = size
@@ -503,7 +512,10 @@ class Retargeter(nn.Module):
                 importance.to(dt), (hw, ww), mode="bilinear", align_corners=False, antialias=True
             )
         if method == "axis" or (method == "auto" and self.model is None):
-            return self._axis(image, small, work_boxes, imp_small, size, info)
+            # its meshes are constants (found in numpy): gradients reach the image through the warp
+            imp_d = None if imp_small is None else imp_small.detach()
+            boxes_d = [b.detach() for b in work_boxes]
+            return self._axis(image.detach(), small.detach(), boxes_d, imp_d, size, info)
         use_net = method in ("net", "net+refine") or (
             method == "auto" and (self.model is not None or (importance is None and _auto_uses_net()))
         )
@@ -681,11 +693,11 @@ class Retargeter(nn.Module):
             image: input batch.
             size: output size.
             boxes: one ``(N_i, 4)`` tensor per item in input pixels, or ``None`` to detect.
-            method: ``"auto"`` (the model if one is set; else the shipped network when it met
-                the quality bar, else the solver), ``"solver"`` (always the per-image solver),
-                ``"net"`` (the model, or the shipped network), ``"net+refine"`` (the network's
-                mesh as the starting point of the solver's refinement) or ``"scale"`` (plain
-                scaling through the warper).
+            method: ``"auto"`` (the default; what it runs is written in one place, "What
+                "auto" runs" in ``docs/retargeting.md``), ``"axis"`` (the axis-aligned method),
+                ``"solver"`` (always the per-image solver), ``"net"`` (the model, or the shipped
+                network), ``"net+refine"`` (the network's mesh as the starting point of the
+                solver's refinement) or ``"scale"`` (plain scaling through the warper).
             importance: optional soft importance ``(B, 1, H, W)`` in [0, 1] that the solver
                 protects like boxes (weighted by the map), or ``"saliency"`` for the default
                 detector's saliency map (:func:`objectir.detect.importance_map`).
@@ -725,15 +737,16 @@ class Retargeter(nn.Module):
             imp = _as_importance(importance, image)
             src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
             t2 = time.perf_counter()
-        warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size) if self.antialias else image
-        out = self.warper(warp_in, src, tgt)
-        assert isinstance(out, Tensor)
-        t3 = time.perf_counter()
-        lim = image.new_tensor([size[1], size[0], size[1], size[0]])
-        mapped = [
-            torch.minimum(map_boxes(bx, src[i], tgt[i]).clamp(min=0), lim) if bx.shape[0] else bx.clone()
-            for i, bx in enumerate(boxes)
-        ]
+        with _torch_threads(self.warp_threads):
+            warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size) if self.antialias else image
+            out = self.warper(warp_in, src, tgt)
+            assert isinstance(out, Tensor)
+            t3 = time.perf_counter()
+            lim = image.new_tensor([size[1], size[0], size[1], size[0]])
+            mapped = [
+                torch.minimum(map_boxes(bx, src[i], tgt[i]).clamp(min=0), lim) if bx.shape[0] else bx.clone()
+                for i, bx in enumerate(boxes)
+            ]
         info.update(time_detect=t1 - t0, time_mesh=t2 - t1, time_warp=t3 - t2)
         out = out.to(in_dtype)
         return RetargetResult(out, out, src, tgt, boxes, mapped, size, str(info.get("method")), info)
@@ -770,8 +783,8 @@ def retarget(
         boxes: ``(N, 4)`` ``[x1, y1, x2, y2]`` input pixel boxes of the objects to protect
             (for a batch: one per image). ``None``: found by ``detector``. An empty array
             means "no objects".
-        method: ``"auto"`` (the best available: the shipped network, which met the quality
-            bar; the per-image solver with an importance map or without the weights),
+        method: ``"auto"`` (the default; what it runs is written in one place, "What "auto"
+            runs" in ``docs/retargeting.md``), ``"axis"`` (the axis-aligned method),
             ``"solver"`` (the per-image solver), ``"net"`` (the shipped network, or the
             retargeter's model: milliseconds), ``"net+refine"`` (the network's mesh refined by a
             few solver steps) or ``"scale"`` (plain scaling, for comparison).
@@ -809,7 +822,9 @@ def retarget(
     """
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
-    tensor, spec = to_tensor(image, name="image")
+    r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
+    with _torch_threads(r.warp_threads):  # full-resolution conversions: see Retargeter(warp_threads)
+        tensor, spec = to_tensor(image, name="image")
     h, w = tensor.shape[-2:]
     out_size = target_size((h, w), ratio, size, max_pixels=max_pixels)
     if boxes is None:
@@ -827,10 +842,10 @@ def retarget(
     else:
         one = _as_boxes(boxes, (h, w), keep_graph=grad)
         box_list = [one] * tensor.shape[0]
-    r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
     with contextlib.nullcontext() if grad else torch.no_grad():
         res = r(tensor, out_size, box_list, method=method, importance=importance, max_pixels=max_pixels)
-    out_img = from_tensor(res.tensor, spec)
+    with _torch_threads(r.warp_threads):
+        out_img = from_tensor(res.tensor, spec)
     if not return_result:
         return out_img
     res.image = out_img

@@ -347,7 +347,8 @@ def solve_mesh(
             mesh. Stage 1 still runs (its object scales and energy regularise stage 2).
 
     Returns:
-        ``(source, target, info)``: meshes on ``(h, w)`` and ``out_size``. ``info`` holds
+        ``(source, target, info)``: meshes on ``(h, w)`` and ``out_size``, constants (no
+        gradient flows back to ``image``, ``boxes`` or ``init``). ``info`` holds
         ``steps`` (refinement steps run), ``loss`` (best refinement objective) and
         ``scales`` (the objects' uniform scales from stage 1).
 
@@ -360,6 +361,10 @@ def solve_mesh(
     if enlargement not in ("inverse", "forward"):
         raise ValueError(f"enlargement must be 'inverse' or 'forward', got {enlargement!r}")
     cfg = cfg or SolverConfig()
+    # the solver's meshes are constants of its inputs (an optimisation, not differentiated
+    # through): detached, so the refinement's own backward passes never reach the caller's graph
+    image, boxes = image.detach(), boxes.detach()
+    importance = None if importance is None else importance.detach()
     h, w = image.shape[-2:]
     h2, w2 = out_size
     dt = torch.float64 if image.dtype == torch.float64 else torch.float32
