@@ -411,11 +411,12 @@ class TestPretrained:
         ar_out = float((out[2] - out[0]) / (out[3] - out[1]))
         assert abs(ar_out - ar_in) / ar_in < 0.2  # plain scaling: 0.5
 
-    def test_grid_mismatch_raises(self) -> None:
-        """Asking the 8 x 8 default net for another grid raises ShapeError naming the net's grid."""
+    def test_grid_mismatch_falls_back(self) -> None:
+        """Asking the 8 x 8 default net for another grid runs the solver, warning with the net's grid."""
         r = Retargeter(grid=(4, 4), detector=None)
-        with pytest.raises(objectir.ShapeError, match="grid"):
-            r(torch.rand(1, 3, 40, 60), (40, 30), boxes=[torch.zeros(0, 4)], method="net")
+        with pytest.warns(UserWarning, match=r"grid=\(8, 8\)"):
+            res = r(torch.rand(1, 3, 40, 60), (40, 30), boxes=[torch.zeros(0, 4)], method="net")
+        assert res.method == "solver" and res.target_mesh.grid == (4, 4)
 
 
 class TestExport:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -133,7 +133,7 @@ def run_method(
     if method in _BASELINES:
         from .. import baselines
 
-        fn = {
+        fn: Callable[..., Any] = {
             "scale": baselines.scale,
             "crop": baselines.crop,
             "sc": baselines.seam_carve,
