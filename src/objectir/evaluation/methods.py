@@ -133,12 +133,13 @@ def run_method(
     if method in _BASELINES:
         from .. import baselines
 
-        fn: Callable[..., Any] = {
+        table: dict[str, Callable[..., Any]] = {
             "scale": baselines.scale,
             "crop": baselines.crop,
             "sc": baselines.seam_carve,
             "lqr": baselines.liquid_rescale,
-        }[method]
+        }
+        fn = table[method]
         t0 = time.perf_counter()
         res = fn(image, ratio=pair)
         seconds = time.perf_counter() - t0
