@@ -1,0 +1,76 @@
+"""Faces of the default method: recall of annotated faces and heads on retarget-dev, and time.
+
+The axis method (``retarget(img, r)``'s default) protects faces found by OpenCV's bundled Haar
+cascade (``objectir.retarget._face_detector()``: ``FaceDetector(max_side=256, scale_factor=1.2,
+min_size=0.1, expand=1.3)``). This script reports, on the dev set's annotations:
+
+- recall at IoU >= 0.5 of the boxes labelled ``face`` (frontal human faces), and of ``face`` plus
+  ``head`` (heads seen from the side, back or top, and an eagle's head: not what a frontal face
+  detector finds);
+- the detections on images without an annotated face (false positives are protected too);
+- the median time per photo with ``torch.get_num_threads()`` threads and OpenCV on one thread.
+
+Usage (from the repository root)::
+
+    python benchmarks/faces.py [--data ../shared/data/retarget-dev]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from PIL import Image
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "src"))
+
+from objectir.detect.saliency import _iou_np  # noqa: E402
+from objectir.retarget import _face_detector  # noqa: E402
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/retarget-dev")
+    args = p.parse_args()
+    torch.set_num_threads(1)
+    import cv2
+
+    cv2.setNumThreads(1)
+    det = _face_detector()
+    if det is None:
+        raise SystemExit("OpenCV is not installed: pip install 'opencv-python-headless<5'")
+    ann = json.loads((args.data / "annotations.json").read_text())
+    hits = {"face": [0, 0], "face+head": [0, 0]}
+    extra, times = [], []
+    for im in ann["images"]:
+        path = args.data / "images" / Path(im["file"]).name
+        img = np.asarray(Image.open(path).convert("RGB")).copy()
+        t = torch.as_tensor(img).permute(2, 0, 1)[None].float() / 255
+        t0 = time.perf_counter()
+        found = det(t)[0].boxes.double()
+        times.append(time.perf_counter() - t0)
+        for key, labels in (("face", ("face",)), ("face+head", ("face", "head"))):
+            gt = np.array([b["xyxy"] for b in im["boxes"] if b["label"] in labels], dtype=np.float64)
+            if gt.size == 0:
+                continue
+            ok = (_iou_np(gt, found.numpy()).max(1) >= 0.5).sum() if len(found) else 0
+            hits[key][0] += int(ok)
+            hits[key][1] += gt.shape[0]
+        if not any(b["label"] in ("face", "head") for b in im["boxes"]) and len(found):
+            extra.append(f"{path.name}: {len(found)}")
+    print(f"threads: torch {torch.get_num_threads()}, OpenCV {cv2.getNumThreads()}; detector {det!r}")
+    for key, (h, n) in hits.items():
+        print(f"recall at IoU 0.5, {key} boxes: {h}/{n} = {h / max(n, 1):.2f}")
+    print(f"detections on images without an annotated face or head: {', '.join(extra) or 'none'}")
+    print(f"median time per photo: {statistics.median(times) * 1000:.1f} ms ({len(times)} photos)")
+
+
+if __name__ == "__main__":
+    main()
