@@ -8,6 +8,7 @@ import torch
 from scipy.optimize import minimize
 
 import objectir
+from objectir import Mesh
 from objectir.axis import AxisConfig, _qp, axis_importance, axis_scales, solve_axis_mesh
 from objectir.evaluation.measures import cross_axis_stretch, line_bending, mesh_point_map
 
@@ -178,3 +179,34 @@ class TestCropKeepsGrid:
         b = torch.rand(1, 3, 40, 120, generator=torch.Generator().manual_seed(1))
         res = objectir.retarget(torch.cat([a, b]), 0.5, return_result=True)
         assert res.tensor.shape == (2, 3, 40, 60) and res.source_mesh.batch_size == 2
+
+
+class TestAreaPrefilter:
+    def test_only_reduced_columns_are_averaged(self) -> None:
+        """Columns kept at scale 1 are untouched; columns squeezed 4x average stripes to grey."""
+        from objectir.axis import area_prefilter
+
+        img = torch.zeros(1, 1, 4, 16)
+        img[..., ::2] = 1.0
+        src = Mesh(
+            torch.tensor([[[[0.0, 0.0], [8.0, 0.0], [16.0, 0.0]], [[0.0, 4.0], [8.0, 4.0], [16.0, 4.0]]]]),
+            (4, 16),
+        )
+        tgt = Mesh(
+            torch.tensor([[[[0.0, 0.0], [8.0, 0.0], [10.0, 0.0]], [[0.0, 4.0], [8.0, 4.0], [10.0, 4.0]]]]),
+            (4, 10),
+        )
+        out = area_prefilter(img, src, tgt)
+        assert torch.equal(out[..., :7], img[..., :7])
+        assert torch.allclose(out[..., 10:14], torch.full((1, 1, 4, 4), 0.5))
+
+    def test_default_path_uses_it(self) -> None:
+        """retarget() on the axis method prefilters per column: a stripe pattern squeezed hard turns grey."""
+        img = np.zeros((32, 96, 3), np.uint8)
+        img[:, ::2] = 255
+        img[:, 40:56] = (np.random.default_rng(0).random((32, 16, 3)) * 255).astype(np.uint8)
+        out = objectir.retarget(img, 0.4, boxes=[[40, 0, 56, 32]]).astype(float)
+        res = objectir.retarget(img, 0.4, boxes=[[40, 0, 56, 32]], return_result=True)
+        (box,) = res.mapped_boxes[0].tolist()
+        left = out[:, : int(box[0]) - 1]
+        assert left.std() < 40  # no aliased stripes where the plain pattern was squeezed

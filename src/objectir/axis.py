@@ -29,7 +29,7 @@ from torch import Tensor
 
 from .mesh import Mesh
 
-__all__ = ["AxisConfig", "axis_importance", "axis_scales", "solve_axis_mesh"]
+__all__ = ["AxisConfig", "area_prefilter", "axis_importance", "axis_scales", "solve_axis_mesh"]
 
 
 @dataclass(frozen=True)
@@ -61,7 +61,7 @@ class AxisConfig:
     face_weight: float = 12.0
     structure: float = 2.0
     floor: float = 0.01
-    smooth: float = 0.1
+    smooth: float = 2.0
     min_scale: float = 0.05
     max_scale: float = 2.5
     crop: float = 0.15
@@ -331,3 +331,61 @@ def solve_axis_mesh(
     dt = image.dtype if image.dtype in (torch.float32, torch.float64) else torch.float32
     info["crop"] = crop
     return Mesh(src.to(dt), (h, w)), Mesh(dst.to(dt), (h2, w2)), info
+
+
+def _box_average(image: Tensor, knots_src: Tensor, knots_dst: Tensor, dim: int) -> Tensor:
+    """Average each pixel over its footprint ``1 / scale`` along ``dim`` (-1: x, -2: y)."""
+    n = image.shape[dim]
+    b = image.shape[0]
+    centre = torch.arange(n, device=image.device, dtype=torch.float64) + 0.5
+    ks, kd = knots_src.to(torch.float64), knots_dst.to(torch.float64)
+    j = (torch.searchsorted(ks.contiguous(), centre.expand(b, -1).contiguous(), right=True) - 1).clamp(
+        0, ks.shape[1] - 2
+    )
+    scale = (kd.gather(1, j + 1) - kd.gather(1, j)) / (ks.gather(1, j + 1) - ks.gather(1, j))
+    foot = (1.0 / scale.clamp(min=1e-6)).clamp(min=1.0)  # (B, n) input pixels per output pixel
+    if bool((foot <= 1.0 + 1e-9).all()):
+        return image
+    lo = (centre - foot / 2).clamp(0, n)
+    hi = (centre + foot / 2).clamp(0, n)
+    x = image.movedim(dim, -1).to(torch.float64)  # (B, ..., n)
+    csum = torch.cat([x.new_zeros((*x.shape[:-1], 1)), x.cumsum(-1)], -1)  # (B, ..., n + 1)
+
+    def at(t: Tensor) -> Tensor:  # the cumulative sum at fractional positions t (B, n)
+        i = t.floor().long().clamp(0, n - 1)
+        shape = (b,) + (1,) * (x.ndim - 2) + (n,)
+        i_, f_ = i.view(shape).expand(x.shape), (t - i).view(shape).expand(x.shape)
+        return csum.gather(-1, i_) + f_ * x.gather(-1, i_)
+
+    out = (at(hi) - at(lo)) / (hi - lo).view((b,) + (1,) * (x.ndim - 2) + (n,))
+    return out.to(image.dtype).movedim(-1, dim)
+
+
+def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
+    """Prefilter ``image`` for an axis-aligned warp: each column (row) is averaged over its own
+    footprint, the number of input pixels that land in one output pixel there.
+
+    A global prefilter uses one scale for the whole image; an axis-aligned warp squeezes some
+    columns 20 times and others not at all, so strongly squeezed columns would alias into streaks.
+    Box (area) averaging with a per-column width, computed from a cumulative sum (constant cost per
+    pixel whatever the width); columns that are not reduced are left unchanged.
+
+    Args:
+        image: ``(B, C, H, W)`` input.
+        source: axis-aligned mesh on the input (batch 1 or ``B``).
+        target: axis-aligned mesh on the output.
+
+    Returns:
+        The prefiltered ``(B, C, H, W)`` image.
+
+    Example:
+        >>> img = torch.zeros(1, 1, 1, 8); img[..., ::2] = 1.0
+        >>> src, tgt = Mesh.rigid(1, 8, grid=(1, 2)), Mesh.rigid(1, 4, grid=(1, 2))
+        >>> area_prefilter(img, src, tgt).flatten().tolist()[1:-1]
+        [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
+    """
+    b = image.shape[0]
+    sv = source.vertices.expand(b, -1, -1, -1) if source.batch_size == 1 else source.vertices
+    tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
+    out = _box_average(image, sv[:, 0, :, 0], tv[:, 0, :, 0], -1)
+    return _box_average(out, sv[:, :, 0, 1], tv[:, :, 0, 1], -2)

@@ -33,8 +33,9 @@ from torch import Tensor, nn
 
 from ._checks import ShapeError, check_grid, check_size
 from ._convert import from_tensor, to_tensor
-from .axis import AxisConfig, solve_axis_mesh
+from .axis import AxisConfig, area_prefilter, solve_axis_mesh
 from .mesh import Mesh, repair_folds
+from .methods import Method, PlanJob, get_method, method_names, register_method, resolve_method
 from .solver import SolverConfig, _snap_boundary, invert_mesh, solve_mesh
 from .warp import Warper, map_boxes
 
@@ -738,7 +739,12 @@ class Retargeter(nn.Module):
             src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
             t2 = time.perf_counter()
         with _torch_threads(self.warp_threads):
-            warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size) if self.antialias else image
+            if not self.antialias:
+                warp_in = image
+            elif info.get("method") == "axis":  # per-column footprints (objectir.axis.area_prefilter)
+                warp_in = area_prefilter(image, src, tgt)
+            else:
+                warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size)
             out = self.warper(warp_in, src, tgt)
             assert isinstance(out, Tensor)
             t3 = time.perf_counter()
