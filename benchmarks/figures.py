@@ -7,11 +7,13 @@ Usage (from the repository root)::
         --out docs/figures/distortion_vs_ratio.png
 
 ``grid`` draws, per image, a first row at one ratio (default 0.5): the input with its annotated boxes
-and objectir's source mesh, SCL, CR, SC (when ``seam-carving`` is installed) and objectir with its
-target mesh, every output with the annotated boxes mapped into it (green); and a second row with
+and objectir's source mesh, SCL, CR, SC (liblqr, when installed; else the ``seam-carving`` package)
+and objectir's **default pipeline** (``retarget(img, r)`` with its own detection: method key
+``auto+det``) with its target mesh, every output with the annotated boxes mapped into it (green); and a second row with
 objectir at every ratio. ``plot`` draws the per-image distortion error against the width ratio,
 one line per method, from a ``results.json`` of ``objectir eval``. Both are plain PIL drawings (no
-matplotlib); PNGs are written with a 256-colour palette to stay small.
+matplotlib); PNGs are written in full colour (no palette, no dithering: a palette's dithering
+shows as noise exactly where retargeting artifacts would be judged).
 """
 
 from __future__ import annotations
@@ -100,11 +102,9 @@ def _stack(rows: Sequence[Image.Image], pad: int = 8) -> Image.Image:
 
 
 def save_small_png(img: Image.Image, path: Path) -> None:
-    """Write a PNG with a 256-colour palette (a photo grid shrinks about 3x)."""
+    """Write a full-colour PNG (no palette quantisation, no dithering)."""
     path.parent.mkdir(parents=True, exist_ok=True)
-    img.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.FLOYDSTEINBERG).save(
-        path, optimize=True
-    )
+    img.convert("RGB").save(path, optimize=True)
 
 
 def comparison_grid(
@@ -113,7 +113,7 @@ def comparison_grid(
     *,
     ratio: float = 0.5,
     ratios: Sequence[float] = (0.5, 0.75, 1.25, 1.5, 1.75),
-    method: str = "solver",
+    method: str = "auto+det",
     height: int = 150,
     title: str = "",
     sc: bool = True,
@@ -126,15 +126,16 @@ def comparison_grid(
     vis_in = draw_mesh(src, main.extra["source_mesh"][0], color=(1.0, 0.25, 0.2), thickness=2)
     vis_in = draw_boxes(vis_in, _finite_boxes(boxes), thickness=3)
     first = [_panel(vis_in, f"{title} input {image.shape[1]}x{image.shape[0]}".strip(), height, font)]
-    for key, label in (("scale", "SCL"), ("crop", "CR"), ("sc", "SC")):
-        if avail.get(key) is not None or (key == "sc" and not sc):
+    seams = "lqr" if avail.get("lqr") is None else "sc"
+    for key, label in (("scale", "SCL"), ("crop", "CR"), (seams, "SC")):
+        if avail.get(key) is not None or (key == seams and not sc):
             continue
         out = run_method(key, image, ratio, boxes)
         vis = draw_boxes(_to_tensor(out.image), _finite_boxes(out.boxes), thickness=3)
         first.append(_panel(vis, f"{label} {ratio:g}x", height, font))
     vis = draw_mesh(_to_tensor(main.image), main.extra["target_mesh"][0], color=(1.0, 0.25, 0.2), thickness=2)
     vis = draw_boxes(vis, _finite_boxes(main.boxes), thickness=3)
-    first.append(_panel(vis, f"objectir {ratio:g}x", height, font))
+    first.append(_panel(vis, f"objectir default {ratio:g}x", height, font))
     second = []
     for r in ratios:
         out = main if r == ratio else run_method(method, image, r, boxes)
