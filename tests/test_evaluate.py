@@ -16,6 +16,7 @@ from PIL import Image
 import objectir.evaluate as ev
 import objectir.evaluation.methods as ev_methods
 import objectir.evaluation.runner as ev_runner
+import objectir.methods as registry
 from objectir.evaluate import available_methods, evaluate, load_dataset, load_published, run_method
 
 # three generated images, widths divisible by 4 so every ratio gives a whole-pixel width
@@ -220,15 +221,16 @@ class TestRunMethod:
 
 
 class TestAvailableMethods:
-    def test_net_only_when_retarget_has_it(self, monkeypatch: pytest.MonkeyPatch) -> None:
-        """net and net+refine are available exactly when objectir.retarget.METHODS lists them."""
-        rt = importlib.import_module("objectir.retarget")  # the module (objectir.retarget is the function)
-        monkeypatch.setattr(rt, "METHODS", ("auto", "solver", "scale"))
+    def test_net_only_when_registered_and_runnable(self, monkeypatch: pytest.MonkeyPatch) -> None:
+        """net and net+refine are listed exactly when registered, and available when their probe runs."""
+        monkeypatch.setattr(
+            registry, "_METHODS", {k: registry._METHODS[k] for k in ("auto", "solver", "scale")}
+        )
         got = available_methods()
         assert got["solver"] is None and got["scale"] is None and got["crop"] is None
-        assert "METHODS" in str(got["net"]) and "METHODS" in str(got["net+refine+det"])
-        monkeypatch.setattr(rt, "METHODS", ("auto", "solver", "scale", "net"))
-        monkeypatch.setattr(ev_methods, "_probe", lambda method, methods: None)
+        assert "net" not in got and "net+refine+det" not in got
+        monkeypatch.undo()
+        monkeypatch.setattr(ev_methods, "_probe", lambda method: None)
         assert available_methods()["net"] is None
 
     def test_listed_but_unrunnable_is_skipped(self, monkeypatch: pytest.MonkeyPatch) -> None:
@@ -238,16 +240,14 @@ class TestAvailableMethods:
         def no_weights(*args: object, **kwargs: object) -> None:
             raise FileNotFoundError("weights file nowhere.pt does not exist")
 
-        monkeypatch.setattr(rt, "METHODS", ("auto", "solver", "scale", "net", "probe-test"))
         monkeypatch.setattr(rt, "retarget", no_weights)
         ev_methods._probe.cache_clear()
-        assert "nowhere.pt" in str(ev_methods._probe("net", rt.METHODS))
+        assert "nowhere.pt" in str(ev_methods._probe("net"))
         ev_methods._probe.cache_clear()
 
     def test_skipped_methods_are_reported(self, data: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         """A method that cannot run here is skipped with its reason, not run and not fatal."""
-        rt = importlib.import_module("objectir.retarget")  # the module (objectir.retarget is the function)
-        monkeypatch.setattr(rt, "METHODS", ("auto", "solver", "scale"))
+        monkeypatch.setattr(ev_methods, "_probe", lambda method: f"{method}: no weights here")
         rep = evaluate(data, methods=["scale", "net"], ratios=(0.5,), progress=False)
         assert rep.methods == ["scale"] and "net" in rep.skipped
 

@@ -16,6 +16,7 @@ from torch import Tensor
 
 __all__ = [
     "ShapeError",
+    "check_choice",
     "check_finite",
     "check_grid",
     "check_positive",
@@ -94,3 +95,16 @@ def check_grid(grid: Any, name: str = "grid") -> tuple[int, int]:
     if isinstance(grid, int) and not isinstance(grid, bool):
         grid = (grid, grid)
     return check_size(grid, name)
+
+
+def check_choice(value: Any, choices: Sequence[str], name: str) -> str:
+    """``value`` if it is one of ``choices``, else ``ValueError`` naming them.
+
+    Example:
+        >>> check_choice("mean", ("mean", "sum"), "reduction")
+        'mean'
+    """
+    if not isinstance(value, str) or value not in choices:
+        want = ", ".join(repr(c) for c in choices)
+        raise ValueError(f"{name} must be one of {want}, got {value!r}")
+    return value

@@ -43,6 +43,7 @@ from torch import Tensor
 
 from ._checks import ShapeError
 from ._convert import from_tensor, to_tensor
+from .methods import Method, register_baseline
 from .retarget import target_size
 
 __all__ = [
@@ -815,3 +816,36 @@ def liquid_rescale(
         ((20, 15, 3), [[0.0, 0.0, 15.0, 20.0]])
     """
     return _liquid_rescale(image, size, ratio, delta_x, rigidity, "width-first", "lqr")
+
+
+# ----------------------------------------------------------------------------- registration
+def _seam_carving_available() -> str | None:
+    try:
+        _seam_carving_module()
+    except ImportError as err:
+        return str(err)
+    return None
+
+
+register_baseline(Method("scale", "SCL (scaling)", "plain scaling", run=scale, uses_boxes=False))
+register_baseline(Method("crop", "CR (centre crop)", "centre crop, then scaling", run=crop, uses_boxes=False))
+register_baseline(
+    Method(
+        "sc",
+        "SC (seam carving, seam-carving package)",
+        "seam carving (the seam-carving package)",
+        run=seam_carve,
+        uses_boxes=False,
+        available=_seam_carving_available,
+    )
+)
+register_baseline(
+    Method(
+        "lqr",
+        "SC (seam carving, liblqr as in ImageMagick/GIMP)",
+        "seam carving by liblqr",
+        run=liquid_rescale,
+        uses_boxes=False,
+        available=lqr_available,
+    )
+)

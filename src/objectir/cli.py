@@ -341,7 +341,8 @@ def _mesh_figure(image: Any, res: Any) -> Any:
 
 def _build_parser() -> argparse.ArgumentParser:
     from . import __version__
-    from .retarget import MAX_PIXELS, METHODS
+    from .methods import get_method, method_names
+    from .retarget import MAX_PIXELS
 
     p = _Parser(prog="objectir", description="Content-aware image retargeting (Object-IR).")
     p.add_argument("--version", action="version", version=f"objectir {__version__}")
@@ -353,7 +354,13 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--height-ratio", type=_parse_ratio, help="target height / source height (> 0)")
     r.add_argument("--size", type=_parse_size, help="output size HxW in pixels (instead of ratios)")
     r.add_argument("--boxes", help="JSON file of object boxes (list, {file: boxes}, retarget-dev or COCO)")
-    r.add_argument("--method", default="auto", choices=METHODS, help=f"{', '.join(METHODS)} (default: auto)")
+    methods = method_names()
+    r.add_argument(
+        "--method",
+        default="auto",
+        choices=methods,
+        help="; ".join(f"{m}: {get_method(m).summary}" for m in methods) + " (default: auto)",
+    )
     r.add_argument("--grid", type=_parse_grid, default=(8, 8), help="mesh quads UxV (default 8x8)")
     r.add_argument(
         "--detector", default="default", help="object detector: a name, name:ARG (e.g. yolo:PATH), or 'none'"

@@ -41,9 +41,6 @@ from .warp import Warper, map_boxes
 
 __all__ = ["MAX_BOXES", "MAX_PIXELS", "METHODS", "RetargetResult", "Retargeter", "retarget", "target_size"]
 
-#: Methods :func:`retarget` accepts.
-METHODS = ("auto", "axis", "solver", "scale", "net", "net+refine")
-
 
 _MODEL_LOCK = threading.Lock()
 
@@ -96,21 +93,6 @@ def _face_detector() -> Any:
         return FaceDetector(max_side=256, scale_factor=1.2, min_size=0.1, expand=1.3)
     except ImportError:
         return None
-
-
-def _auto_uses_net() -> bool:
-    """Whether ``method="auto"`` (without a model) runs the shipped network instead of the solver.
-
-    Only when the shipped weights met the quality bar measured by ``benchmarks/net.py``
-    (distortion error within 1.25x of the solver's at every benchmark ratio, with the same
-    scale retention and rectangularity; ``meets_auto_bar`` in their metadata) and their
-    metadata enables it (``use_for_auto``). The shipped ``objectir_small_v1`` meets the bar
-    (0.83x to 0.96x the solver's error) and enables it: ``"auto"`` runs the network.
-    """
-    from .models import DEFAULT
-
-    meta = DEFAULT.meta
-    return bool(meta.get("meets_auto_bar") and meta.get("use_for_auto")) and DEFAULT.path.is_file()
 
 
 @dataclass
@@ -328,12 +310,6 @@ def _box_distortion(boxes: Tensor, source: Mesh, target: Mesh) -> float:
     return float(distortion_error(b, mapped))
 
 
-def _work_size(in_size: tuple[int, int], work_area: int) -> tuple[int, int]:
-    h, w = in_size
-    f = min(1.0, math.sqrt(work_area / (h * w)))
-    return max(2, round(h * f)), max(2, round(w * f))
-
-
 def _antialias(image: Tensor, in_size: tuple[int, int], out_size: tuple[int, int]) -> Tensor:
     """Gaussian prefilter per axis for downscaling (sigma = (1/scale - 1) / 2, as scikit-image).
 
@@ -495,43 +471,33 @@ class Retargeter(nn.Module):
         solver's refinement) or ``"scale"``. ``importance``: optional ``(B, 1, H, W)`` soft
         importance in [0, 1] (solver and refinement only).
         """
+        spec = resolve_method(method, self)
+        job = PlanJob(image, size, boxes, importance, self.work_area, method)
+        if job.in_size == tuple(size):
+            spec = get_method("scale")  # nothing to retarget
+        assert spec.plan is not None  # registered methods have a planner or resolve to one
+        return spec.plan(self, job)
+
+    def _net(self, job: PlanJob, *, refine: bool) -> tuple[Mesh, Mesh, dict[str, Any]]:
+        """The network's meshes (the model, or the shipped network); with ``refine`` refined by the solver."""
+        image, small, work_boxes, imp_small = job.image, job.small, job.work_boxes, job.imp_small
+        info = job.info
         b, _, h, w = image.shape
-        h2, w2 = size
+        h2, w2 = job.size
+        hw, ww = job.work_size
+        h2w, w2w = job.work_out_size
         dev, dt = image.device, image.dtype
-        if method == "scale" or (h2, w2) == (h, w):
-            src = Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt)
-            return src, Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt), {"method": "scale"}
-        hw, ww = _work_size((h, w), self.work_area)
-        h2w, w2w = max(1, round(h2 * hw / h)), max(1, round(w2 * ww / w))
-        small = F.interpolate(image, (hw, ww), mode="bilinear", align_corners=False, antialias=True)
-        fx, fy = ww / w, hw / h
-        work_boxes = [bx.to(dt) * bx.new_tensor([fx, fy, fx, fy]).to(dt) for bx in boxes]
-        info: dict[str, Any] = {"work_size": (hw, ww), "work_out_size": (h2w, w2w)}
-        imp_small = None
-        if importance is not None:
-            imp_small = F.interpolate(
-                importance.to(dt), (hw, ww), mode="bilinear", align_corners=False, antialias=True
-            )
-        if method == "axis" or (method == "auto" and self.model is None):
-            # its meshes are constants (found in numpy): gradients reach the image through the warp
-            imp_d = None if imp_small is None else imp_small.detach()
-            boxes_d = [b.detach() for b in work_boxes]
-            return self._axis(image.detach(), small.detach(), boxes_d, imp_d, size, info)
-        use_net = method in ("net", "net+refine") or (
-            method == "auto" and (self.model is not None or (importance is None and _auto_uses_net()))
-        )
-        if not use_net:
-            return self._solve(small, work_boxes, imp_small, (h, w), size, info, dt)
+        method = job.method
         model = self.model if self.model is not None else _default_model(str(dev), torch.float32)
         net_grid = getattr(model, "grid", None)
         why = None
         if net_grid is not None and tuple(net_grid) != tuple(self.grid):
             why = f"the network was trained for grid={tuple(net_grid)}, not grid={tuple(self.grid)}"
-        elif imp_small is not None and method != "net+refine":
+        elif imp_small is not None and not refine:
             why = "the network does not read importance maps"
         if why is not None:
-            warnings.warn(f"method={method!r}: {why}; running the per-image solver instead", stacklevel=3)
-            return self._solve(small, work_boxes, imp_small, (h, w), size, info, dt)
+            warnings.warn(f"method={method!r}: {why}; running the per-image solver instead", stacklevel=5)
+            return self._solve(small, work_boxes, imp_small, (h, w), job.size, info, dt)
         motion = self._run_model(model, small, (h2w, w2w), work_boxes)
         rigid_out = Mesh.rigid(h2w, w2w, self.grid, batch=b, device=dev, dtype=dt)
         m_f = rigid_out.deform(motion.to(dt))
@@ -545,7 +511,7 @@ class Retargeter(nn.Module):
             tgt, _ = repair_folds(tgt)
             src = Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt)
         info.update(method="net")
-        if method != "net+refine":
+        if not refine:
             return src, tgt, info
         # net+refine: the solver's refinement started from the network's (forward) mesh, kept
         # for an item when it lowers the distortion error of that item's boxes
@@ -554,10 +520,10 @@ class Retargeter(nn.Module):
             src_w = Mesh(_snap_boundary(m_f.scale_to(hw, ww).vertices, (hw, ww)), (hw, ww))
             inits = invert_mesh(repair_folds(src_w)[0], (h2w, w2w))
         r_src, r_tgt, info = self._solve(
-            small, work_boxes, imp_small, (h, w), size, info, dt, inits=inits, name="net+refine"
+            small, work_boxes, imp_small, (h, w), job.size, info, dt, inits=inits, name="net+refine"
         )
         kept = []
-        for i, bx in enumerate(boxes):
+        for i, bx in enumerate(job.boxes):
             refined = _box_distortion(bx, r_src[i], r_tgt[i]) if bx.shape[0] else 0.0
             kept.append(bool(bx.shape[0] > 0 and refined < _box_distortion(bx, src[i], tgt[i])))
         sel = torch.tensor(kept, device=dev)[:, None, None, None]
@@ -707,8 +673,7 @@ class Retargeter(nn.Module):
         Returns:
             A :class:`RetargetResult` (``image`` is the output tensor itself).
         """
-        if method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        spec = resolve_method(method, self)
         size = target_size((image.shape[-2], image.shape[-1]), size=size, max_pixels=max_pixels)
         in_dtype = image.dtype
         if in_dtype in (torch.float16, torch.bfloat16):
@@ -721,12 +686,11 @@ class Retargeter(nn.Module):
         # one thread is fastest and does not stall when other processes keep the cores busy)
         with _torch_threads(self.solver_threads):
             t0 = time.perf_counter()
-            axis_default = self.detector == "default" and (
-                method == "axis" or (method == "auto" and self.model is None)
-            )
-            if boxes is None and (axis_default or method == "scale"):
-                # the axis method's default object source is its saliency map and faces, not
-                # boxes; plain scaling needs no objects
+            if boxes is None and (
+                not spec.uses_boxes or (not spec.needs_boxes and self.detector == "default")
+            ):
+                # a method that finds its own objects (the axis method: its saliency map and
+                # faces) runs no default detector; one that reads no boxes (scale) runs none
                 boxes = [image.new_zeros(0, 4) for _ in range(image.shape[0])]
             elif boxes is None:
                 boxes = self.find_boxes(image)
@@ -826,8 +790,7 @@ def retarget(
         >>> out.shape, out.dtype
         ((60, 45, 3), dtype('uint8'))
     """
-    if method not in METHODS:
-        raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+    get_method(method)  # an unknown method fails before any work
     r = retargeter or Retargeter(grid=grid, detector=detector, enlargement=enlargement)
     with _torch_threads(r.warp_threads):  # full-resolution conversions: see Retargeter(warp_threads)
         tensor, spec = to_tensor(image, name="image")
@@ -856,3 +819,105 @@ def retarget(
         return out_img
     res.image = out_img
     return res
+
+
+# ----------------------------------------------------------------------------- built-in methods
+# Each is a planner ``plan(retargeter, job) -> (source, target, info)`` and one registration
+# (objectir.methods); docs/retargeting.md ("Adding a method") shows how to add one.
+
+
+def _plan_scale(r: Retargeter, job: PlanJob) -> tuple[Mesh, Mesh, dict[str, Any]]:
+    b, dev, dt = job.image.shape[0], job.image.device, job.image.dtype
+    (h, w), (h2, w2) = job.in_size, job.size
+    src = Mesh.rigid(h, w, r.grid, batch=b, device=dev, dtype=dt)
+    return src, Mesh.rigid(h2, w2, r.grid, batch=b, device=dev, dtype=dt), {"method": "scale"}
+
+
+def _plan_axis(r: Retargeter, job: PlanJob) -> tuple[Mesh, Mesh, dict[str, Any]]:
+    # its meshes are constants (found in numpy): gradients reach the image through the warp
+    imp = job.imp_small
+    imp_d = None if imp is None else imp.detach()
+    boxes_d = [bx.detach() for bx in job.work_boxes]
+    return r._axis(job.image.detach(), job.small.detach(), boxes_d, imp_d, job.size, job.info)
+
+
+def _plan_solver(r: Retargeter, job: PlanJob) -> tuple[Mesh, Mesh, dict[str, Any]]:
+    return r._solve(
+        job.small, job.work_boxes, job.imp_small, job.in_size, job.size, job.info, job.image.dtype
+    )
+
+
+def _plan_net(r: Retargeter, job: PlanJob) -> tuple[Mesh, Mesh, dict[str, Any]]:
+    return r._net(job, refine=False)
+
+
+def _plan_net_refine(r: Retargeter, job: PlanJob) -> tuple[Mesh, Mesh, dict[str, Any]]:
+    return r._net(job, refine=True)
+
+
+def _auto(r: Retargeter) -> str:
+    """What ``"auto"`` runs: the retargeter's own model, else the axis method (docs/retargeting.md)."""
+    return "net" if r.model is not None else "axis"
+
+
+register_method(
+    Method(
+        "auto",
+        "objectir default (auto), annotated boxes",
+        "the default: the axis method, or the retargeter's own model (docs/retargeting.md)",
+        detect_label="objectir default (auto)",
+        resolve=_auto,
+    )
+)
+register_method(
+    Method(
+        "axis",
+        "objectir axis-aligned",
+        "the axis-aligned method: whole columns (rows) squeezed or stretched, saliency and faces",
+        detect_label="objectir axis-aligned, own detection",
+        plan=_plan_axis,
+        needs_boxes=False,
+    )
+)
+register_method(
+    Method(
+        "solver",
+        "Object-IR solver",
+        "the per-image Object-IR solver (least squares, then Adam refinement)",
+        detect_label="Object-IR solver, detected boxes",
+        plan=_plan_solver,
+    )
+)
+register_method(
+    Method(
+        "scale",
+        "objectir scaling (rigid meshes)",
+        "plain scaling through the warper, for comparison",
+        plan=_plan_scale,
+        needs_boxes=False,
+        uses_boxes=False,
+    )
+)
+register_method(
+    Method(
+        "net",
+        "Object-IR net",
+        "the shipped network, or the retargeter's model (milliseconds)",
+        detect_label="Object-IR net, detected boxes",
+        plan=_plan_net,
+        learned=True,
+    )
+)
+register_method(
+    Method(
+        "net+refine",
+        "Object-IR net+refine",
+        "the network's mesh refined by solver steps, kept per image where it lowers the box distortion",
+        detect_label="Object-IR net+refine, detected boxes",
+        plan=_plan_net_refine,
+        learned=True,
+    )
+)
+
+#: The built-in methods :func:`retarget` accepts (the registry: :func:`objectir.methods.method_names`).
+METHODS = method_names()

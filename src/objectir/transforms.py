@@ -30,7 +30,8 @@ from torch import Tensor, nn
 from ._checks import ShapeError, check_positive, check_size
 from ._convert import from_tensor, to_tensor
 from .mesh import Mesh
-from .retarget import METHODS, Retargeter, RetargetResult, _as_boxes, target_size
+from .methods import get_method
+from .retarget import Retargeter, RetargetResult, _as_boxes, target_size
 from .warp import map_points, warp_image
 
 __all__ = ["Retarget"]
@@ -193,8 +194,7 @@ class Retarget(nn.Module):
                 )
             for r in pair:
                 check_positive(r, "ratio")
-        if method not in METHODS:
-            raise ValueError(f"method must be one of {METHODS}, got {method!r}")
+        get_method(method)  # an unknown method raises ValueError naming the registered ones
         if retargeter is not None and not isinstance(retargeter, Retargeter):
             raise TypeError(f"retargeter must be an objectir.Retargeter, got {type(retargeter).__name__}")
         self.ratio = ratio

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Any
 
 from .._io import check_writable
-from .methods import _OBJECTIR, available_methods
+from .methods import _objectir_names, available_methods
 from .report import RESULT_FILES
 from .runner import DEFAULT_RATIOS, evaluate
 
@@ -48,7 +48,7 @@ def _cmd_eval(args: argparse.Namespace) -> int:
     else:
         methods = [m.strip() for m in args.methods.split(",") if m.strip()]
         if args.detected:
-            methods += [m + "+det" for m in methods if m in _OBJECTIR]
+            methods += [m + "+det" for m in methods if m in _objectir_names()]
     unknown = [m for m in methods if m not in avail]
     if unknown:
         print(

@@ -5,31 +5,38 @@ from __future__ import annotations
 import contextlib
 import functools
 import time
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 import torch
 
-_LABELS = {
-    "auto": "objectir default (auto), annotated boxes",
-    "auto+det": "objectir default (auto)",
-    "axis": "objectir axis-aligned",
-    "axis+det": "objectir axis-aligned, own detection",
-    "solver": "Object-IR solver",
-    "solver+det": "Object-IR solver, detected boxes",
-    "net": "Object-IR net",
-    "net+det": "Object-IR net, detected boxes",
-    "net+refine": "Object-IR net+refine",
-    "net+refine+det": "Object-IR net+refine, detected boxes",
-    "scale": "SCL (scaling)",
-    "crop": "CR (centre crop)",
-    "sc": "SC (seam carving, seam-carving package)",
-    "lqr": "SC (seam carving, liblqr as in ImageMagick/GIMP)",
-}
-_OBJECTIR = ("auto", "axis", "solver", "net", "net+refine")
-_BASELINES = ("scale", "crop", "sc", "lqr")
+
+def _objectir_names() -> tuple[str, ...]:
+    """The registered objectir methods the harness runs (those with a ``+det`` variant)."""
+    from ..methods import get_method, method_names
+
+    return tuple(m for m in method_names() if get_method(m).detect_label is not None)
+
+
+def label(method: str) -> str:
+    """The report label of a method key (``NAME``, ``NAME+det`` or a baseline), from the registry.
+
+    Example:
+        >>> label("solver+det"), label("crop")
+        ('Object-IR solver, detected boxes', 'CR (centre crop)')
+    """
+    from ..methods import baseline_names, get_baseline, get_method
+
+    if method in baseline_names():
+        return get_baseline(method).label
+    if method.endswith("+det"):
+        found = get_method(method[: -len("+det")]).detect_label
+        if found is None:
+            raise ValueError(f"method {method!r} has no +det variant")
+        return found
+    return get_method(method).label
 
 
 @dataclass
@@ -52,14 +59,8 @@ class MethodOutput:
     extra: dict[str, Any] = field(default_factory=dict)
 
 
-def _objectir_methods() -> tuple[str, ...]:
-    import importlib
-
-    return tuple(importlib.import_module("objectir.retarget").METHODS)
-
-
 @functools.cache
-def _probe(method: str, methods: tuple[str, ...]) -> str | None:
+def _probe(method: str) -> str | None:
     """``None`` if ``retarget(method=method)`` runs here (e.g. its weights exist), else why not."""
     from ..retarget import retarget
 
@@ -78,27 +79,18 @@ def available_methods() -> dict[str, str | None]:
         >>> available_methods()["scale"] is None
         True
     """
-    have = _objectir_methods()
+    from ..methods import baseline_names, get_baseline, get_method
+
     out: dict[str, str | None] = {}
-    for m in _OBJECTIR:
-        if m not in have:
-            why: str | None = f"objectir.retarget.METHODS has no {m!r} (this build has {', '.join(have)})"
-        else:
-            why = None if m == "solver" else _probe(m, have)
+    for m in _objectir_names():
+        spec = get_method(m)
+        # a learned method needs its weights: a probe run says whether it runs here
+        why = spec.available() if spec.available is not None else _probe(m) if spec.learned else None
         out[m] = why
         out[m + "+det"] = why
-    out["scale"] = None
-    out["crop"] = None
-    try:
-        from ..baselines import _seam_carving_module
-
-        _seam_carving_module()
-        out["sc"] = None
-    except ImportError as err:
-        out["sc"] = str(err)
-    from ..baselines import lqr_available
-
-    out["lqr"] = lqr_available()
+    for m in baseline_names():
+        check = get_baseline(m).available
+        out[m] = None if check is None else check()
     return out
 
 
@@ -130,16 +122,11 @@ def run_method(
     """
     pair = _ratio_pair(ratio)
     boxes = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
-    if method in _BASELINES:
-        from .. import baselines
+    from ..methods import baseline_names, get_baseline
 
-        table: dict[str, Callable[..., Any]] = {
-            "scale": baselines.scale,
-            "crop": baselines.crop,
-            "sc": baselines.seam_carve,
-            "lqr": baselines.liquid_rescale,
-        }
-        fn = table[method]
+    if method in baseline_names():
+        fn = get_baseline(method).run
+        assert fn is not None  # registered baselines have a function
         t0 = time.perf_counter()
         res = fn(image, ratio=pair)
         seconds = time.perf_counter() - t0
@@ -147,7 +134,7 @@ def run_method(
         return MethodOutput(res.image, mapped, res.size, seconds, {"mapper": res.mapper})
     detect = method.endswith("+det")
     base = method[: -len("+det")] if detect else method
-    if base not in _OBJECTIR:
+    if base not in _objectir_names():
         raise ValueError(f"method must be one of {', '.join(available_methods())}, got {method!r}")
     from ..retarget import retarget
     from ..warp import map_boxes

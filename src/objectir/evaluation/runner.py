@@ -16,7 +16,7 @@ import torch
 
 from .data import Sample, _image_size, load_dataset, load_published
 from .measures import _score, perceptual_measures, point_map_of
-from .methods import _LABELS, MethodOutput, _warm_up, available_methods, run_method
+from .methods import MethodOutput, _warm_up, available_methods, label, run_method
 from .report import EvalReport, _aggregate, _checks, _machine, _ratio_key
 
 #: The paper's width ratios (Tables 1-3 and 6).
@@ -124,7 +124,7 @@ def evaluate(
                 bar.update(1)
     bar.close()
 
-    labels = {m: _LABELS[m] for m in run}
+    labels = {m: label(m) for m in run}
     method_order = list(run)
     by_name = {s.name: s for s in samples}
     groups_meta: list[dict[str, Any]] = []
