@@ -6,14 +6,20 @@ Usage (from the repository root)::
     python benchmarks/figures.py plot benchmarks/results/results.json \
         --out docs/figures/distortion_vs_ratio.png
 
-``grid`` draws, per image, a first row at one ratio (default 0.5): the input with its annotated boxes
-and objectir's source mesh, SCL, CR, SC (liblqr, when installed; else the ``seam-carving`` package)
-and objectir's **default pipeline** (``retarget(img, r)`` with its own detection: method key
-``auto+det``) with its target mesh, every output with the annotated boxes mapped into it (green); and a second row with
-objectir at every ratio. ``plot`` draws the per-image distortion error against the width ratio,
-one line per method, from a ``results.json`` of ``objectir eval``. Both are plain PIL drawings (no
-matplotlib); PNGs are written in full colour (no palette, no dithering: a palette's dithering
-shows as noise exactly where retargeting artifacts would be judged).
+``grid`` draws, per image, a first row at one ratio (default 0.5): the input with its annotated
+boxes and objectir's source mesh, SCL, CR, SC (liblqr, when installed; else the ``seam-carving``
+package) and objectir's **default pipeline** (``retarget(img, r)`` with its own detection: method
+key ``auto+det``) with its target mesh, every output with the annotated boxes mapped into it
+(green); and a second row with objectir at every ratio. ``plot`` draws the per-image distortion
+error against the width ratio, one line per method, from a ``results.json`` of ``objectir eval``.
+Both are plain PIL drawings (no matplotlib); PNGs are written in full colour (no palette, no
+dithering: a palette's dithering shows as noise exactly where retargeting artifacts are judged).
+
+Usage (from the repository root)::
+
+    python benchmarks/figures.py grid DATA IMAGE [IMAGE ...] --out docs/figures
+    python benchmarks/figures.py plot benchmarks/results/results.json \
+        --out docs/figures/distortion_vs_ratio.png
 """
 
 from __future__ import annotations
