@@ -600,3 +600,26 @@ class TestRepairFolds:
         fixed.vertices.sum().backward()
         assert v.grad is not None
         torch.testing.assert_close(v.grad, torch.full_like(v, float(t)))
+
+
+class TestFinalized:
+    def test_snaps_and_repairs(self) -> None:
+        """finalized() puts the boundary on the rectangle and leaves no fold (snap, then repair)."""
+        from objectir.mesh import repair_folds
+
+        motion = torch.zeros(1, 3, 3, 2)
+        motion[0, 1, 1] = torch.tensor([9.0, 0.0])  # folds the centre vertex over its neighbours
+        motion[0, 0, 1] = torch.tensor([0.0, -3.0])  # pulls a top vertex off the image
+        m = Mesh.rigid(8, 8, grid=(2, 2)).deform(motion)
+        done = m.finalized()
+        assert done.vertices[0, 0, 1, 1].item() == 0.0
+        assert not bool(done.folded().any())
+        assert torch.equal(done.vertices, repair_folds(m.snapped())[0].vertices)
+
+    def test_inverse_predicate(self) -> None:
+        """The inverse deformation applies to enlargements by area, only with enlargement='inverse'."""
+        from objectir.mesh import uses_inverse_deformation
+
+        assert uses_inverse_deformation((10, 10), (5, 21))
+        assert not uses_inverse_deformation((10, 10), (5, 20))
+        assert not uses_inverse_deformation((10, 10), (10, 20), "forward")

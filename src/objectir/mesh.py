@@ -19,7 +19,7 @@ from torch import Tensor
 
 from ._checks import ShapeError, check_finite, check_grid, check_size, check_tensor
 
-__all__ = ["Mesh", "repair_folds", "signed_quad_areas"]
+__all__ = ["Mesh", "repair_folds", "signed_quad_areas", "uses_inverse_deformation"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -193,6 +193,28 @@ class Mesh:
         factor = self.vertices.new_tensor([w2 / w, h2 / h])
         return Mesh(self.vertices * factor, (h2, w2))
 
+    def snapped(self) -> Mesh:
+        """Boundary vertices exactly on the image rectangle ``[0, w] x [0, h]``, the rest clamped into it.
+
+        Out of place, so it can sit inside an autograd graph.
+
+        Example:
+            >>> m = Mesh.rigid(4, 4, grid=(1, 1)).deform(torch.full((1, 2, 2, 2), 0.5))
+            >>> m.snapped().vertices[0, 1, 1].tolist()
+            [4.0, 4.0]
+        """
+        return Mesh(_snap_boundary(self.vertices, self.size), self.size)
+
+    def finalized(self, *, min_area: float = 0.05) -> Mesh:
+        """The mesh a warp can use: :meth:`snapped` to its rectangle, then folds repaired
+        (:func:`repair_folds` with ``min_area``). Every planner's meshes pass through this one step.
+
+        Example:
+            >>> Mesh.rigid(4, 6, grid=(2, 2)).finalized().is_rigid()
+            True
+        """
+        return repair_folds(self.snapped(), min_area=min_area)[0]
+
     def normalized(self) -> Tensor:
         """Vertices in ``[-1, 1]`` as ``F.grid_sample(align_corners=False)`` reads them."""
         h, w = self.size
@@ -244,6 +266,42 @@ class Mesh:
                 f"{name} has folded or non-convex quads in batch items {items}; "
                 "fix it with objectir.mesh.repair_folds(mesh)"
             )
+
+
+def _snap_boundary(vertices: Tensor, size: tuple[int, int]) -> Tensor:
+    """:meth:`Mesh.snapped` on raw ``(B, U+1, V+1, 2)`` vertices (the solver's optimised tensor).
+
+    Out of place, so it can sit inside an autograd graph: the gradient flows to every
+    coordinate that is not snapped or clamped.
+    """
+    h, w = size
+    r, c = vertices.shape[1], vertices.shape[2]
+    rows = torch.arange(r, device=vertices.device)[:, None]  # (U+1, 1)
+    cols = torch.arange(c, device=vertices.device)[None, :]  # (1, V+1)
+    x = vertices[..., 0].clamp(0, w)
+    y = vertices[..., 1].clamp(0, h)
+    x = torch.where(cols == 0, 0.0, torch.where(cols == c - 1, float(w), x))
+    y = torch.where(rows == 0, 0.0, torch.where(rows == r - 1, float(h), y))
+    return torch.stack([x, y], -1)
+
+
+def uses_inverse_deformation(
+    in_size: tuple[int, int], out_size: tuple[int, int], enlargement: str = "inverse"
+) -> bool:
+    """Whether the deformed mesh ``M_f`` is the *source* mesh (the paper's inverse deformation).
+
+    True for an enlargement (more output pixels than input pixels, ``h' * w' > h * w``) with
+    ``enlargement="inverse"``: ``M_f`` scaled to the input is the source mesh and the rigid output
+    mesh the target. Otherwise ``M_f`` is the target mesh on the rigid input mesh.
+
+    Example:
+        >>> uses_inverse_deformation((10, 10), (10, 15)), uses_inverse_deformation((10, 10), (10, 5))
+        (True, False)
+        >>> uses_inverse_deformation((10, 10), (10, 15), "forward")
+        False
+    """
+    (h, w), (h2, w2) = in_size, out_size
+    return h2 * w2 > h * w and enlargement == "inverse"
 
 
 def signed_quad_areas(quads: Tensor) -> Tensor:

@@ -34,9 +34,9 @@ from torch import Tensor, nn
 from ._checks import ShapeError, check_grid, check_size
 from ._convert import from_tensor, to_tensor
 from .axis import AxisConfig, area_prefilter, solve_axis_mesh
-from .mesh import Mesh, repair_folds
+from .mesh import Mesh, uses_inverse_deformation
 from .methods import Method, PlanJob, get_method, method_names, register_method, resolve_method
-from .solver import SolverConfig, _snap_boundary, invert_mesh, solve_mesh
+from .solver import SolverConfig, invert_mesh, solve_mesh
 from .warp import Warper, map_boxes
 
 __all__ = ["MAX_BOXES", "MAX_PIXELS", "METHODS", "RetargetResult", "Retargeter", "retarget", "target_size"]
@@ -502,13 +502,12 @@ class Retargeter(nn.Module):
         rigid_out = Mesh.rigid(h2w, w2w, self.grid, batch=b, device=dev, dtype=dt)
         m_f = rigid_out.deform(motion.to(dt))
         enlargement = getattr(model, "enlargement", self.enlargement)
-        if h2 * w2 > h * w and enlargement == "inverse":
-            src = Mesh(_snap_boundary(m_f.scale_to(h, w).vertices, (h, w)), (h, w))
-            src, _ = repair_folds(src)
+        inverse = uses_inverse_deformation((h, w), (h2, w2), enlargement)
+        if inverse:
+            src = m_f.scale_to(h, w).finalized()
             tgt = Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt)
         else:
-            tgt = Mesh(_snap_boundary(m_f.scale_to(h2, w2).vertices, (h2, w2)), (h2, w2))
-            tgt, _ = repair_folds(tgt)
+            tgt = m_f.scale_to(h2, w2).finalized()
             src = Mesh.rigid(h, w, self.grid, batch=b, device=dev, dtype=dt)
         info.update(method="net")
         if not refine:
@@ -516,9 +515,8 @@ class Retargeter(nn.Module):
         # net+refine: the solver's refinement started from the network's (forward) mesh, kept
         # for an item when it lowers the distortion error of that item's boxes
         inits = m_f
-        if h2 * w2 > h * w and enlargement == "inverse":
-            src_w = Mesh(_snap_boundary(m_f.scale_to(hw, ww).vertices, (hw, ww)), (hw, ww))
-            inits = invert_mesh(repair_folds(src_w)[0], (h2w, w2w))
+        if inverse:
+            inits = invert_mesh(m_f.scale_to(hw, ww).finalized(), (h2w, w2w))
         r_src, r_tgt, info = self._solve(
             small, work_boxes, imp_small, (h, w), job.size, info, dt, inits=inits, name="net+refine"
         )

@@ -32,7 +32,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from .mesh import Mesh, repair_folds, signed_quad_areas
+from .losses import boundary_loss, object_loss
+from .mesh import Mesh, _snap_boundary, signed_quad_areas, uses_inverse_deformation
 from .warp import map_boxes, warp_image
 
 __all__ = ["SolverConfig", "edge_coverage", "invert_mesh", "least_squares_mesh", "solve_mesh"]
@@ -241,23 +242,6 @@ def least_squares_mesh(
     return Mesh(verts, (h, w)), z[2 * n :].to(cov_u.dtype)
 
 
-def _snap_boundary(vertices: Tensor, size: tuple[int, int]) -> Tensor:
-    """Put boundary vertices exactly on the rectangle ``[0, w] x [0, h]`` (and clamp the rest into it).
-
-    Out of place, so it can sit inside an autograd graph: the gradient flows to every
-    coordinate that is not snapped or clamped.
-    """
-    h, w = size
-    r, c = vertices.shape[1], vertices.shape[2]
-    rows = torch.arange(r, device=vertices.device)[:, None]  # (U+1, 1)
-    cols = torch.arange(c, device=vertices.device)[None, :]  # (1, V+1)
-    x = vertices[..., 0].clamp(0, w)
-    y = vertices[..., 1].clamp(0, h)
-    x = torch.where(cols == 0, 0.0, torch.where(cols == c - 1, float(w), x))
-    y = torch.where(rows == 0, 0.0, torch.where(rows == r - 1, float(h), y))
-    return torch.stack([x, y], -1)
-
-
 def _ls_energy(
     free: Mesh, cov_u: Tensor, cov_v: Tensor, sigma: Tensor, ref: Mesh, cfg: SolverConfig
 ) -> Tensor:
@@ -314,8 +298,7 @@ def invert_mesh(forward: Mesh, source_size: tuple[int, int], *, min_area: float 
     rigid_in = Mesh.rigid(*source_size, forward.grid, batch=b, device=forward.device, dtype=forward.dtype)
     pts = map_points(rigid_out.vertices.reshape(b, -1, 2), forward, rigid_in)
     assert isinstance(pts, Tensor)
-    src = Mesh(_snap_boundary(pts.reshape(b, u + 1, v + 1, 2), source_size), source_size)
-    return repair_folds(src, min_area=min_area)[0]
+    return Mesh(pts.reshape(b, u + 1, v + 1, 2), source_size).finalized(min_area=min_area)
 
 
 def solve_mesh(
@@ -378,8 +361,7 @@ def solve_mesh(
     # stage 1: closed-form least squares for the deformed output mesh
     cov_u, cov_v = edge_coverage(boxes, rigid_in, importance=imp)
     free, sigma = least_squares_mesh(cov_u, cov_v, (h2, w2), w / v, h / u, s, cfg)
-    free = Mesh(_snap_boundary(free.vertices, (h2, w2)), (h2, w2))
-    free, _ = repair_folds(free, min_area=cfg.min_area)
+    free = Mesh(free.vertices, (h2, w2)).finalized(min_area=cfg.min_area)
     if init is not None:
         if (
             not isinstance(init, Mesh)
@@ -391,8 +373,8 @@ def solve_mesh(
                 f"init must be a batch-1 Mesh of size {(h2, w2)} and grid {tuple(grid)}, got "
                 f"{init!r}; build it on the output size"
             )
-        free = Mesh(_snap_boundary(init.vertices.detach().to(device=dev, dtype=dt), (h2, w2)), (h2, w2))
-        free, _ = repair_folds(free, min_area=cfg.min_area)
+        init_v = init.vertices.detach().to(device=dev, dtype=dt)
+        free = Mesh(init_v, (h2, w2)).finalized(min_area=cfg.min_area)
     info: dict[str, object] = {"steps": 0, "loss": float("nan"), "scales": sigma.tolist()}
 
     # stage 2: Adam on Object-IR's objective + the stage-1 energy as regulariser
@@ -401,7 +383,7 @@ def solve_mesh(
 
     free = free.detach()
     rigid_out = Mesh.rigid(h2, w2, grid, device=dev, dtype=dt)
-    if h2 * w2 > h * w and enlargement == "inverse":
+    if uses_inverse_deformation((h, w), (h2, w2), enlargement):
         return invert_mesh(free, (h, w), min_area=cfg.min_area), rigid_out, info
     return rigid_in, free, info
 
@@ -448,7 +430,6 @@ def _refine(
     info: dict[str, object],
 ) -> Mesh:
     """Stage 2: Adam on the free (target) mesh, boundary kept exactly on the rectangle."""
-    from .losses import boundary_loss, object_loss  # local import: losses imports warp
 
     (h2, w2), (u, v) = free.size, free.grid
     ref_area = (h2 / u) * (w2 / v)  # signed_quad_areas of a rigid quad (twice a corner triangle)
@@ -481,5 +462,4 @@ def _refine(
             param.copy_(_snap_boundary(param, (h2, w2)))
         info["steps"] = step + 1
     info["loss"] = best
-    out_mesh = Mesh(_snap_boundary(best_v, (h2, w2)), (h2, w2))
-    return repair_folds(out_mesh, min_area=cfg.min_area)[0]
+    return Mesh(best_v, (h2, w2)).finalized(min_area=cfg.min_area)

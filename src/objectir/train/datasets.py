@@ -40,7 +40,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from .._io import write_text
-from ..mesh import Mesh
+from ..mesh import Mesh, uses_inverse_deformation
 from ..solver import SolverConfig, solve_mesh
 
 __all__ = [
@@ -507,7 +507,7 @@ def solver_target(
     src, tgt, _ = solve_mesh(
         img, boxes.to(torch.float64).reshape(-1, 4), out_size, grid, cfg, enlargement="inverse"
     )
-    m_f = src.scale_to(h2, w2) if h2 * w2 > h * w else tgt
+    m_f = src.scale_to(h2, w2) if uses_inverse_deformation((h, w), (h2, w2)) else tgt
     rigid = Mesh.rigid(h2, w2, grid, dtype=torch.float64)
     u, v = grid
     motion = (m_f.vertices - rigid.vertices)[0] / torch.tensor([w2 / v, h2 / u], dtype=torch.float64)

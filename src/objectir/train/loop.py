@@ -40,7 +40,7 @@ from torch import Tensor, nn
 
 from .._io import atomic_write, check_writable, save_torch, write_text
 from ..losses import ObjectIRLoss, boundary_loss
-from ..mesh import Mesh
+from ..mesh import Mesh, uses_inverse_deformation
 from ..models import MeshNet, build_model, load_checkpoint, save_weights
 from ..warp import map_boxes
 from .datasets import (
@@ -245,7 +245,7 @@ def train_step_losses(
     }
     m_f = Mesh.rigid(h2, w2, grid, batch=b, device=img.device, dtype=img.dtype).deform(motion)
     if cfg.paper_weight > 0:
-        if h2 * w2 > h * w:
+        if uses_inverse_deformation((h, w), (h2, w2)):
             src = m_f.scale_to(h, w)
             parts = loss_fn(
                 img, boxes, valid, src, Mesh.rigid(h2, w2, grid, device=img.device, dtype=img.dtype)
@@ -269,7 +269,7 @@ def train_step_losses(
         clean = torch.where(valid[..., None], boxes, dummy)
         rigid_in = Mesh.rigid(h, w, grid, batch=b, device=img.device, dtype=img.dtype)
         rigid_out = Mesh.rigid(h2, w2, grid, batch=b, device=img.device, dtype=img.dtype)
-        if h2 * w2 > h * w:
+        if uses_inverse_deformation((h, w), (h2, w2)):
             mapped = map_boxes(clean, m_f.scale_to(h, w), rigid_out)
         else:
             mapped = map_boxes(clean, rigid_in, m_f)
