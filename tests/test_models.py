@@ -454,3 +454,20 @@ def test_mesh_rigid_plus_motion() -> None:
     """The motion convention: rigid output mesh + motion is M_f (zero motion: the rigid mesh)."""
     m = Mesh.rigid(40, 30, (8, 8)).deform(ObjectIRSmall()(torch.rand(1, 3, 40, 60), (40, 30)).detach())
     assert m.is_rigid()
+
+
+class TestAutoBar:
+    def test_meets_auto_bar_is_measured(self) -> None:
+        """meets_auto_bar is recomputed from the quality table (the sidecar agrees); no routing flag."""
+        import json
+
+        from objectir.models import DEFAULT
+        from objectir.models.weights import meets_quality_bar
+
+        assert DEFAULT.meta["meets_auto_bar"] is meets_quality_bar(DEFAULT.meta["quality"]) is True
+        side = json.loads(DEFAULT.path.with_suffix(".json").read_text(encoding="utf-8"))
+        assert side["meets_auto_bar"] is DEFAULT.meta["meets_auto_bar"]
+        assert "use_for_auto" not in DEFAULT.meta and "use_for_auto" not in side
+        worse = {k: v for k, v in DEFAULT.meta["quality"].items()}
+        worse["0.5"] = {**worse["0.5"], "net": {**worse["0.5"]["net"], "uncovered": 0.01}}
+        assert not meets_quality_bar(worse)

@@ -243,6 +243,25 @@ def _unchecked_warning(path: Path) -> None:
     )
 
 
+def meets_quality_bar(quality: dict[str, Any], *, factor: float = 1.25, min_sr: float = 0.6) -> bool:
+    """Whether a network's measured ``quality`` (``benchmarks/net.py``) meets the bar: at every
+    ratio its distortion error is within ``factor`` times the solver's, its mean scale retention
+    at least ``min_sr``, and no output pixel is uncovered.
+
+    Example:
+        >>> q = {"0.5": {"solver": {"de": 0.2}, "net": {"de": 0.22, "sr": 0.9, "uncovered": 0.0}}}
+        >>> meets_quality_bar(q), meets_quality_bar(q, factor=1.05)
+        (True, False)
+    """
+    rows = [v for k, v in quality.items() if k not in ("data", "metrics")]
+    return bool(rows) and all(
+        r["net"]["de"] <= factor * r["solver"]["de"]
+        and r["net"]["sr"] >= min_sr
+        and r["net"]["uncovered"] == 0
+        for r in rows
+    )
+
+
 _SMALL_META: dict[str, Any] = {
     "licence": (
         "weights: MIT, like objectir. Training images: procedurally generated scenes (ours), "
@@ -299,11 +318,10 @@ _SMALL_META: dict[str, Any] = {
             "net+refine": {"de": 0.168, "sr": 0.9934, "sr_min": 0.6051, "uncovered": 0.0},
         },
     },
-    "meets_auto_bar": True,
-    # auto's policy: the net met the bar (0.83x-0.96x the solver's error, same retention and
-    # rectangularity) and is about 3x faster end to end, so method="auto" runs it
-    "use_for_auto": True,
 }
+# measured, not typed: recomputed from the quality table above (tests/test_models.py checks it);
+# it routes nothing ("What auto runs" in docs/retargeting.md decides what method="auto" runs)
+_SMALL_META["meets_auto_bar"] = meets_quality_bar(_SMALL_META["quality"])
 
 WEIGHTS: dict[str, Weights] = {
     "objectir_small_v1": Weights(
