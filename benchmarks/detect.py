@@ -40,13 +40,16 @@ from scipy.optimize import linear_sum_assignment
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from objectir.detect import SaliencyDetector, detect_boxes  # noqa: E402
-from objectir.detect.saliency import _iou_np  # noqa: E402
+from objectir.detect import (  # noqa: E402
+    SaliencyDetector,
+    box_iou,
+    detect_boxes,
+)
 
 
 def iou(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Pairwise IoU of ``[x1, y1, x2, y2]`` boxes (the detector's own helper)."""
-    return _iou_np(np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4))
+    return box_iou(np.asarray(a, float).reshape(-1, 4), np.asarray(b, float).reshape(-1, 4))
 
 
 def matches(pred: np.ndarray, gt: np.ndarray, thr: float) -> int:

@@ -31,7 +31,7 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from objectir.detect.saliency import _iou_np  # noqa: E402
+from objectir.detect import box_iou  # noqa: E402
 from objectir.retarget import _face_detector  # noqa: E402
 
 
@@ -60,7 +60,7 @@ def main() -> None:
             gt = np.array([b["xyxy"] for b in im["boxes"] if b["label"] in labels], dtype=np.float64)
             if gt.size == 0:
                 continue
-            ok = (_iou_np(gt, found.numpy()).max(1) >= 0.5).sum() if len(found) else 0
+            ok = (box_iou(gt, found.numpy()).max(1) >= 0.5).sum() if len(found) else 0
             hits[key][0] += int(ok)
             hits[key][1] += gt.shape[0]
         if not any(b["label"] in ("face", "head") for b in im["boxes"]) and len(found):

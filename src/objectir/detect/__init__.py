@@ -34,7 +34,7 @@ from ._base import (
 )
 from .adapters import TorchvisionDetector, YOLODetector
 from .faces import CombinedDetector, FaceDetector
-from .saliency import SALIENCY_METHODS, SaliencyDetector, importance_map, saliency_map
+from .saliency import SALIENCY_METHODS, SaliencyDetector, box_iou, importance_map, saliency_map
 
 __all__ = [
     "SALIENCY_METHODS",
@@ -46,6 +46,7 @@ __all__ = [
     "TorchvisionDetector",
     "YOLODetector",
     "available_detectors",
+    "box_iou",
     "detect_boxes",
     "filter_boxes",
     "get_detector",

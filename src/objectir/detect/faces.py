@@ -20,7 +20,7 @@ import torch.nn.functional as F
 from torch import Tensor
 
 from ._base import Detections, _check_image, get_detector, register_detector
-from .saliency import SaliencyDetector, _iou_np
+from .saliency import SaliencyDetector, box_iou
 
 __all__ = ["CombinedDetector", "FaceDetector"]
 
@@ -140,7 +140,7 @@ class FaceDetector:
                 b = np.array([[x0, y0, x0 + bw, y0 + bh] for x0, y0, bw, bh in np.reshape(r, (-1, 4))], float)
                 b = b.reshape(-1, 4)
                 if len(boxes) and len(b):
-                    b = b[_iou_np(b, boxes).max(1) <= 0.3]
+                    b = b[box_iou(b, boxes).max(1) <= 0.3]
                 boxes = np.concatenate([boxes, b])
             boxes = boxes / np.array([ws / w, hs / h, ws / w, hs / h])
             if self.expand != 1.0 and len(boxes):
@@ -213,7 +213,7 @@ class CombinedDetector:
                 for k in range(len(det)):
                     if self.max_boxes is not None and len(boxes) >= self.max_boxes:
                         break
-                    if boxes and _iou_np(bx[k : k + 1], np.stack(boxes)).max() > self.nms_iou:
+                    if boxes and box_iou(bx[k : k + 1], np.stack(boxes)).max() > self.nms_iou:
                         continue
                     boxes.append(bx[k])
                     scores.append(float(det.scores[k]))

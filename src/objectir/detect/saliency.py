@@ -26,7 +26,7 @@ from torch import Tensor
 from ._base import Detections, _check_image, register_detector
 from ._proposals import selective_search, threshold_components
 
-__all__ = ["SALIENCY_METHODS", "SaliencyDetector", "importance_map", "saliency_map"]
+__all__ = ["SALIENCY_METHODS", "SaliencyDetector", "box_iou", "importance_map", "saliency_map"]
 
 #: The saliency models :func:`saliency_map` offers (``"mbd+bc"`` is the default).
 SALIENCY_METHODS = ("mbd+bc", "mbd", "border", "ft", "sr")
@@ -245,7 +245,15 @@ def importance_map(image: Tensor, method: str = "mbd+bc", size: int = 160) -> Te
 # Boxes from saliency
 
 
-def _iou_np(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+def box_iou(a: Any, b: Any) -> np.ndarray:
+    """Pairwise intersection over union of ``(N, 4)`` and ``(M, 4)`` ``[x1, y1, x2, y2]`` boxes: ``(N, M)``.
+
+    Example:
+        >>> box_iou([[0, 0, 2, 2]], [[1, 0, 3, 2], [0, 0, 2, 2]]).round(3).tolist()
+        [[0.333, 1.0]]
+    """
+    a, b = (np.asarray(x) for x in (a, b))
+    a, b = (x.reshape(-1, 4) if x.dtype.kind == "f" else x.astype(np.float64).reshape(-1, 4) for x in (a, b))
     x1 = np.maximum(a[:, None, 0], b[None, :, 0])
     y1 = np.maximum(a[:, None, 1], b[None, :, 1])
     x2 = np.minimum(a[:, None, 2], b[None, :, 2])
@@ -272,7 +280,7 @@ def _select(
             break
         if keep and scores[i] < min_rel * scores[keep[0]]:
             break
-        if keep and _iou_np(boxes[i : i + 1], boxes[keep]).max() > nms_iou:
+        if keep and box_iou(boxes[i : i + 1], boxes[keep]).max() > nms_iou:
             continue
         keep.append(int(i))
     return np.array(keep, dtype=np.int64)
