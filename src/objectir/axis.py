@@ -348,17 +348,18 @@ def _box_average(image: Tensor, knots_src: Tensor, knots_dst: Tensor, dim: int) 
         return image
     lo = (centre - foot / 2).clamp(0, n)
     hi = (centre + foot / 2).clamp(0, n)
-    x = image.movedim(dim, -1).to(torch.float64)  # (B, ..., n)
+    x = image.movedim(dim, -1)  # (B, ..., n)
     csum = torch.cat([x.new_zeros((*x.shape[:-1], 1)), x.cumsum(-1)], -1)  # (B, ..., n + 1)
+    outs = []
+    for k in range(b):  # per item: one index_select per end, shared by every row and channel
 
-    def at(t: Tensor) -> Tensor:  # the cumulative sum at fractional positions t (B, n)
-        i = t.floor().long().clamp(0, n - 1)
-        shape = (b,) + (1,) * (x.ndim - 2) + (n,)
-        i_, f_ = i.view(shape).expand(x.shape), (t - i).view(shape).expand(x.shape)
-        return csum.gather(-1, i_) + f_ * x.gather(-1, i_)
+        def at(t: Tensor, k: int = k) -> Tensor:  # the cumulative sum at fractional positions t
+            i = t[k].floor().long().clamp(0, n - 1)
+            f = (t[k] - i).to(x.dtype)
+            return csum[k].index_select(-1, i) + f * x[k].index_select(-1, i)
 
-    out = (at(hi) - at(lo)) / (hi - lo).view((b,) + (1,) * (x.ndim - 2) + (n,))
-    return out.to(image.dtype).movedim(-1, dim)
+        outs.append((at(hi) - at(lo)) / (hi[k] - lo[k]).to(x.dtype))
+    return torch.stack(outs).movedim(-1, dim)
 
 
 def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
