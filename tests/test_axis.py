@@ -210,3 +210,27 @@ class TestAreaPrefilter:
         (box,) = res.mapped_boxes[0].tolist()
         left = out[:, : int(box[0]) - 1]
         assert left.std() < 40  # no aliased stripes where the plain pattern was squeezed
+
+    def test_matches_direct_box_average(self) -> None:
+        """Each column is the exact average of the input over [x - f/2, x + f/2], f = 1 / local scale."""
+        from objectir.axis import area_prefilter
+
+        g = torch.Generator().manual_seed(3)
+        img = torch.rand(1, 2, 5, 24, generator=g, dtype=torch.float64)
+        xs_src = torch.tensor([0.0, 6.0, 12.0, 18.0, 24.0], dtype=torch.float64)
+        xs_dst = torch.tensor([0.0, 1.5, 6.0, 7.0, 10.0], dtype=torch.float64)  # scales 1/4, 3/4, 1/6, 1/2
+        ys = torch.tensor([0.0, 5.0], dtype=torch.float64)
+        src = Mesh(torch.stack(torch.meshgrid(xs_src, ys, indexing="xy"), -1)[None], (5, 24))
+        tgt = Mesh(torch.stack(torch.meshgrid(xs_dst, ys, indexing="xy"), -1)[None], (5, 10))
+        out = area_prefilter(img, src, tgt)
+        scales = [0.25, 0.75, 1 / 6, 0.5]
+        for c in range(24):
+            f = max(1.0, 1 / scales[c // 6])
+            lo, hi = max(0.0, c + 0.5 - f / 2), min(24.0, c + 0.5 + f / 2)
+            # integral of the piecewise-constant row over [lo, hi]
+            t = torch.arange(24, dtype=torch.float64)
+            overlap = (torch.minimum(t + 1, torch.tensor(hi)) - torch.maximum(t, torch.tensor(lo))).clamp(
+                min=0
+            )
+            want = (img[0, :, :, :] * overlap).sum(-1) / (hi - lo)
+            assert torch.allclose(out[0, :, :, c], want, atol=1e-9), c

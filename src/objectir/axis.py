@@ -348,18 +348,17 @@ def _box_average(image: Tensor, knots_src: Tensor, knots_dst: Tensor, dim: int) 
         return image
     lo = (centre - foot / 2).clamp(0, n)
     hi = (centre + foot / 2).clamp(0, n)
-    x = image.movedim(dim, -1)  # (B, ..., n)
-    csum = torch.cat([x.new_zeros((*x.shape[:-1], 1)), x.cumsum(-1)], -1)  # (B, ..., n + 1)
-    outs = []
-    for k in range(b):  # per item: one index_select per end, shared by every row and channel
-
-        def at(t: Tensor, k: int = k) -> Tensor:  # the cumulative sum at fractional positions t
-            i = t[k].floor().long().clamp(0, n - 1)
-            f = (t[k] - i).to(x.dtype)
-            return csum[k].index_select(-1, i) + f * x[k].index_select(-1, i)
-
-        outs.append((at(hi) - at(lo)) / (hi[k] - lo[k]).to(x.dtype))
-    return torch.stack(outs).movedim(-1, dim)
+    x = image if dim == -1 else image.transpose(-1, -2)  # the filtered axis last: (B, C, rows, n)
+    rows = x.shape[-2]
+    csum = F.pad(x.cumsum(-1), (1, 0))  # (B, C, rows, n + 1), piecewise linear between knots
+    # the cumulative sum at the fractional ends, read by one bilinear grid_sample (exact on rows)
+    ends = torch.cat([lo, hi], 1).to(x.dtype)  # (B, 2n)
+    gx = ends * (2.0 / n) - 1.0
+    gy = torch.linspace(-1.0, 1.0, rows, device=x.device, dtype=x.dtype) if rows > 1 else x.new_zeros(1)
+    grid = torch.stack([gx[:, None, :].expand(b, rows, 2 * n), gy[None, :, None].expand(b, rows, 2 * n)], -1)
+    at = F.grid_sample(csum, grid, mode="bilinear", padding_mode="border", align_corners=True)
+    avg = (at[..., n:] - at[..., :n]) / (hi - lo).to(x.dtype)[:, None, None, :]
+    return avg if dim == -1 else avg.transpose(-1, -2)
 
 
 def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
