@@ -15,7 +15,7 @@ Beside the paper's losses, :func:`fold_loss` (:class:`FoldLoss`) penalises folde
 quads. The paper needs none (its network's smooth output rarely folds, and the retargeter repairs
 folds afterwards), but a mesh optimised directly, vertex by vertex, can fold: add
 ``lambda_f * fold_loss(mesh_out)`` to the objective when you optimise meshes yourself (the
-per-image solver uses the same barrier internally).
+per-image solver uses a barrier of the same form internally).
 
 Convention:
     - images ``(B, C, H, W)`` floating in [0, 1]; an image of size ``(h, w)`` spans
