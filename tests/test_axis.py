@@ -234,3 +234,42 @@ class TestAreaPrefilter:
             )
             want = (img[0, :, :, :] * overlap).sum(-1) / (hi - lo)
             assert torch.allclose(out[0, :, :, c], want, atol=1e-9), c
+
+
+class TestAxisResample:
+    def test_same_geometry_as_the_warper(self) -> None:
+        """On a smooth image, area resampling and the per-quad warp agree (only filtering differs)."""
+        from objectir.axis import axis_resample
+
+        yy, xx = torch.meshgrid(torch.arange(40.0), torch.arange(90.0), indexing="ij")
+        img = (
+            torch.stack([torch.sin(xx / 15), torch.cos(yy / 11), torch.sin((xx + yy) / 20)])[None] * 0.4 + 0.5
+        )
+        src, tgt, _ = solve_axis_mesh(_scene(60, 90), torch.zeros(0, 4), (30, 60))
+        src, tgt = src.scale_to(40, 90), tgt.scale_to(30, 60)
+        a = objectir.Warper()(img, src, tgt)
+        b = axis_resample(img, src, tgt)
+        assert b.shape == a.shape == (1, 3, 30, 60) and float((a - b).abs().mean()) < 0.01
+
+    def test_box_filters_a_squeeze(self) -> None:
+        """A 4x squeeze of one-pixel stripes averages them (no aliasing); enlargement interpolates."""
+        from objectir.axis import axis_resample
+
+        img = torch.zeros(1, 1, 3, 16)
+        img[..., ::2] = 1.0
+        out = axis_resample(img, Mesh.rigid(3, 16, grid=(1, 2)), Mesh.rigid(3, 4, grid=(1, 2)))
+        assert torch.allclose(out, torch.full_like(out, 0.5))
+        ramp = torch.arange(8.0).view(1, 1, 1, 8).expand(1, 1, 2, 8)
+        up = axis_resample(ramp, Mesh.rigid(2, 8, grid=(1, 2)), Mesh.rigid(2, 16, grid=(1, 2)))
+        assert torch.allclose(up[0, 0, 0, 2:-2], (torch.arange(16.0)[2:-2] + 0.5) / 2 - 0.5)
+
+    def test_gradients_reach_image_and_vertices(self) -> None:
+        """Differentiable in the image and in the target mesh's vertices."""
+        from objectir.axis import axis_resample
+
+        img = torch.rand(1, 1, 6, 12, dtype=torch.float64, requires_grad=True)
+        src = Mesh.rigid(6, 12, grid=(1, 3), dtype=torch.float64)
+        v = Mesh.rigid(6, 6, grid=(1, 3), dtype=torch.float64).vertices.clone().requires_grad_(True)
+        out = axis_resample(img, src, Mesh(v, (6, 6)))
+        out.sum().backward()
+        assert img.grad is not None and float(img.grad.abs().sum()) > 0 and v.grad is not None

@@ -29,7 +29,14 @@ from torch import Tensor
 
 from .mesh import Mesh
 
-__all__ = ["AxisConfig", "area_prefilter", "axis_importance", "axis_scales", "solve_axis_mesh"]
+__all__ = [
+    "AxisConfig",
+    "area_prefilter",
+    "axis_importance",
+    "axis_resample",
+    "axis_scales",
+    "solve_axis_mesh",
+]
 
 
 @dataclass(frozen=True)
@@ -349,15 +356,7 @@ def _box_average(image: Tensor, knots_src: Tensor, knots_dst: Tensor, dim: int) 
     lo = (centre - foot / 2).clamp(0, n)
     hi = (centre + foot / 2).clamp(0, n)
     x = image if dim == -1 else image.transpose(-1, -2)  # the filtered axis last: (B, C, rows, n)
-    rows = x.shape[-2]
-    csum = F.pad(x.cumsum(-1), (1, 0))  # (B, C, rows, n + 1), piecewise linear between knots
-    # the cumulative sum at the fractional ends, read by one bilinear grid_sample (exact on rows)
-    ends = torch.cat([lo, hi], 1).to(x.dtype)  # (B, 2n)
-    gx = ends * (2.0 / n) - 1.0
-    gy = torch.linspace(-1.0, 1.0, rows, device=x.device, dtype=x.dtype) if rows > 1 else x.new_zeros(1)
-    grid = torch.stack([gx[:, None, :].expand(b, rows, 2 * n), gy[None, :, None].expand(b, rows, 2 * n)], -1)
-    at = F.grid_sample(csum, grid, mode="bilinear", padding_mode="border", align_corners=True)
-    avg = (at[..., n:] - at[..., :n]) / (hi - lo).to(x.dtype)[:, None, None, :]
+    avg = _read_cumsum(x, lo, hi)
     return avg if dim == -1 else avg.transpose(-1, -2)
 
 
@@ -389,3 +388,67 @@ def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
     tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
     out = _box_average(image, sv[:, 0, :, 0], tv[:, 0, :, 0], -1)
     return _box_average(out, sv[:, :, 0, 1], tv[:, :, 0, 1], -2)
+
+
+def _read_cumsum(x: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
+    """Mean of ``x`` (``(B, C, rows, n)``, piecewise constant along the last axis) over each
+    interval ``[lo, hi]`` (``(B, m)`` input pixels, ``hi > lo``): ``(B, C, rows, m)``."""
+    b, _, rows, n = x.shape
+    m = lo.shape[1]
+    csum = F.pad(x.cumsum(-1), (1, 0))  # (B, C, rows, n + 1), piecewise linear between knots
+    gx = torch.cat([lo, hi], 1).to(x.dtype) * (2.0 / n) - 1.0
+    gy = torch.linspace(-1.0, 1.0, rows, device=x.device, dtype=x.dtype) if rows > 1 else x.new_zeros(1)
+    grid = torch.stack([gx[:, None, :].expand(b, rows, 2 * m), gy[None, :, None].expand(b, rows, 2 * m)], -1)
+    at = F.grid_sample(csum, grid, mode="bilinear", padding_mode="border", align_corners=True)
+    return (at[..., m:] - at[..., :m]) / (hi - lo).to(x.dtype)[:, None, None, :]
+
+
+def axis_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
+    """The warp between axis-aligned meshes with area filtering, one axis at a time.
+
+    Each output pixel is the mean of the input over its footprint along each axis (the input
+    interval its pixel maps from, at least one pixel wide): box filtering where the warp reduces
+    (a column squeezed 20 times averages 20 input columns instead of aliasing), linear
+    interpolation where it enlarges. The geometry is that of the per-quad homographies of
+    :class:`~objectir.warp.Warper` (for axis-aligned quads they are axis scalings); only the
+    filtering differs. Differentiable in the image and in the vertices.
+
+    Args:
+        image: ``(B, C, H, W)`` input.
+        source: axis-aligned mesh on the input (batch 1 or ``B``).
+        target: axis-aligned mesh on the output, of the same grid.
+
+    Returns:
+        ``(B, C, h', w')``.
+
+    Example:
+        >>> img = torch.zeros(1, 1, 2, 8); img[..., ::2] = 1.0
+        >>> out = axis_resample(img, Mesh.rigid(2, 8, grid=(1, 2)), Mesh.rigid(2, 4, grid=(1, 2)))
+        >>> out.shape, out.flatten().tolist()[:4]
+        (torch.Size([1, 1, 2, 4]), [0.5, 0.5, 0.5, 0.5])
+    """
+    from .warp import _axis_map
+
+    b = image.shape[0]
+    sv = source.vertices.expand(b, -1, -1, -1) if source.batch_size == 1 else source.vertices
+    tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
+    out = image
+    h2, w2 = target.size
+    for dim, ks, kd, n_out in (
+        (-1, sv[:, 0, :, 0], tv[:, 0, :, 0], w2),
+        (-2, sv[:, :, 0, 1], tv[:, :, 0, 1], h2),
+    ):
+        n_in = out.shape[dim]
+        if n_in == n_out and torch.equal(ks, kd):
+            continue
+        ks, kd = ks.to(out.dtype), kd.to(out.dtype)
+        edges = torch.arange(n_out + 1, device=out.device, dtype=out.dtype)[None]
+        e = _axis_map(kd, ks, edges)  # (B, n_out + 1): input position of each output pixel edge
+        centre = 0.5 * (e[:, 1:] + e[:, :-1])
+        foot = (e[:, 1:] - e[:, :-1]).clamp(min=1.0)
+        lo = (centre - foot / 2).clamp(0, n_in)
+        hi = torch.maximum((centre + foot / 2).clamp(0, n_in), lo + 1e-6)
+        x = out if dim == -1 else out.transpose(-1, -2)
+        res = _read_cumsum(x, lo, hi)
+        out = res if dim == -1 else res.transpose(-1, -2)
+    return out.contiguous()

@@ -33,7 +33,7 @@ from torch import Tensor, nn
 
 from ._checks import ShapeError, check_grid, check_size
 from ._convert import from_tensor, to_tensor
-from .axis import AxisConfig, area_prefilter, solve_axis_mesh
+from .axis import AxisConfig, area_prefilter, axis_resample, solve_axis_mesh
 from .mesh import Mesh, uses_inverse_deformation
 from .methods import Method, PlanJob, get_method, method_names, register_method, resolve_method
 from .solver import SolverConfig, invert_mesh, solve_mesh
@@ -701,13 +701,19 @@ class Retargeter(nn.Module):
             src, tgt, info = self.plan(image, size, boxes, method=method, importance=imp)
             t2 = time.perf_counter()
         with _torch_threads(self.warp_threads):
-            if not self.antialias:
-                warp_in = image
-            elif info.get("method") == "axis":  # per-column footprints (objectir.axis.area_prefilter)
-                warp_in = area_prefilter(image, src, tgt)
+            axis_warp = info.get("method") == "axis" and self.antialias
+            reduces = size[0] < image.shape[-2] or size[1] < image.shape[-1]
+            if axis_warp and reduces and type(self.warper) is Warper and self.warper.mode == "bilinear":
+                # area resampling per column/row: the same geometry, filtered per footprint
+                out = axis_resample(image, src, tgt)
             else:
-                warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size)
-            out = self.warper(warp_in, src, tgt)
+                if not self.antialias:
+                    warp_in = image
+                elif axis_warp:  # per-column footprints (objectir.axis.area_prefilter)
+                    warp_in = area_prefilter(image, src, tgt)
+                else:
+                    warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size)
+                out = self.warper(warp_in, src, tgt)
             assert isinstance(out, Tensor)
             t3 = time.perf_counter()
             lim = image.new_tensor([size[1], size[0], size[1], size[0]])
