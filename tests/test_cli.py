@@ -454,6 +454,15 @@ class TestSmallerItems:
         code, out, _ = _run(argv, capsys)
         assert code == 0 and "(detected)" not in out and "--detector none" in out
 
+    def test_default_reports_faces_and_saliency(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+    ) -> None:
+        """The default (axis) method says what it protected: faces and the saliency map, not boxes."""
+        argv = ["retarget", str(photo), "-o", str(tmp_path / "o.png"), "--ratio", "0.5"]
+        code, out, _ = _run(argv, capsys)
+        assert code == 0 and "method=axis" in out and "face" in out and "saliency map" in out
+        assert "(detected)" not in out
+
     def test_method_choices_follow_methods(self, capsys: pytest.CaptureFixture[str]) -> None:
         """--method's help and choices are objectir.retarget.METHODS."""
         from objectir.retarget import METHODS

@@ -298,10 +298,15 @@ def _retarget_file(
         source = "detected"
     h, w = img.shape[:2]
     h2, w2 = res.size
-    return (
-        f"{f} ({h}x{w}) -> {o} ({h2}x{w2}), sizes HxW; method={res.method}, "
-        f"{n} object box{'es' if n != 1 else ''} ({source})"
-    )
+    found = f"{n} object box{'es' if n != 1 else ''} ({source})"
+    if res.method == "axis":  # the axis method protects faces and salient columns, not only boxes
+        faces = res.info.get("faces", [0])[0]
+        found = (
+            (f"{n} object box{'es' if n != 1 else ''} ({source}), " if boxes is not None else "")
+            + f"{faces} face{'s' if faces != 1 else ''}"
+            + (", saliency map" if r.detector is not None else " (--detector none: no saliency map)")
+        )
+    return f"{f} ({h}x{w}) -> {o} ({h2}x{w2}), sizes HxW; method={res.method}, {found}"
 
 
 def _importance_map(image: Any, size: tuple[int, int]) -> Any:
