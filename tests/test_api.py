@@ -7,7 +7,8 @@ import objectir
 #: Public names users rely on; removing one must be a deliberate, changelogged decision.
 EXPECTED = {
     "BoundaryLoss", "FoldLoss", "GeometricLoss", "ImageSpec", "Mesh", "ObjectIRLoss", "ObjectLoss",
-    "RetargetResult", "Retargeter", "ShapeError", "SolverConfig", "Warper", "__version__", "boundary_loss",
+    "RetargetResult", "Retargeter", "ShapeError", "SolverConfig", "Warper", "__version__", "as_boxes",
+    "boundary_loss",
     "distortion_error", "edge_weights", "fold_loss", "from_tensor", "geometric_loss", "map_boxes",
     "map_points", "object_loss", "repair_folds", "retarget", "scale_retention", "solve_mesh", "target_size",
     "to_tensor", "warp_image",

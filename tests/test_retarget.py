@@ -647,6 +647,16 @@ class TestSafety:
         with pytest.raises(ValueError, match="max_pixels"):
             Retargeter(detector=None)(torch.rand(1, 3, 20, 30), (30000, 30000), boxes=[torch.zeros(0, 4)])
 
+    def test_forward_checks_image(self) -> None:
+        """Retargeter.forward raises ShapeError / TypeError naming ``image`` for a bad image."""
+        r = Retargeter(detector=None)
+        with pytest.raises(objectir.ShapeError, match=r"image must have shape \(B, C, H, W\)"):
+            r(torch.rand(3, 20, 30), (20, 15), boxes=[torch.zeros(0, 4)])
+        with pytest.raises(TypeError, match="image must be a floating tensor"):
+            r(torch.zeros(1, 3, 20, 30, dtype=torch.uint8), (20, 15), boxes=[torch.zeros(0, 4)])
+        with pytest.raises(TypeError, match=r"image must be a torch\.Tensor"):
+            r(np.zeros((1, 3, 20, 30)), (20, 15), boxes=[torch.zeros(0, 4)])
+
     @pytest.mark.parametrize("dtype", [torch.float16, torch.bfloat16])
     @pytest.mark.parametrize("hw", [(40, 60), (300, 400)])
     def test_half_precision(self, dtype, hw) -> None:

@@ -9,7 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from objectir import Mesh, SolverConfig, map_boxes, solve_mesh
+from objectir import Mesh, ShapeError, SolverConfig, map_boxes, solve_mesh
 from objectir.solver import edge_coverage, invert_mesh, least_squares_mesh
 
 
@@ -109,6 +109,13 @@ class TestSolveMesh:
         """An unknown enlargement mode raises ValueError naming it."""
         with pytest.raises(ValueError, match="enlargement"):
             solve_mesh(torch.rand(1, 3, 8, 8), torch.zeros(0, 4), (8, 4), enlargement="sideways")
+
+    def test_bad_image(self) -> None:
+        """An unbatched or integer image raises ShapeError / TypeError naming ``image``."""
+        with pytest.raises(ShapeError, match=r"image must have shape \(B, C, H, W\)"):
+            solve_mesh(torch.rand(3, 8, 8), torch.zeros(0, 4), (8, 4))
+        with pytest.raises(TypeError, match="image must be a floating tensor"):
+            solve_mesh(torch.zeros(1, 3, 8, 8, dtype=torch.uint8), torch.zeros(0, 4), (8, 4))
 
     @settings(max_examples=20, deadline=None)
     @given(

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from importlib.metadata import PackageNotFoundError, version
 
-from ._checks import ShapeError
+from ._checks import ShapeError, as_boxes
 from ._convert import ImageSpec, from_tensor, to_tensor
 from .losses import (
     BoundaryLoss,
@@ -50,6 +50,7 @@ __all__ = [
     "SolverConfig",
     "Warper",
     "__version__",
+    "as_boxes",
     "boundary_loss",
     "distortion_error",
     "edge_weights",

@@ -41,7 +41,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ._checks import ShapeError
+from ._checks import ShapeError, check_choice
 from ._convert import from_tensor, to_tensor
 from .methods import Method, register_baseline
 from .retarget import target_size
@@ -483,12 +483,9 @@ def seam_carve(
         >>> res.image.shape, res.mapper.map_boxes([[0, 0, 30, 20]]).tolist()  # doctest: +SKIP
         ((20, 15, 3), [[0.0, 0.0, 15.0, 20.0]])
     """
-    if backend not in SEAM_BACKENDS:
-        raise ValueError(f"backend must be one of {SEAM_BACKENDS}, got {backend!r}")
-    if energy not in ("backward", "forward"):
-        raise ValueError(f"energy must be 'backward' or 'forward', got {energy!r}")
-    if order not in ("width-first", "height-first"):
-        raise ValueError(f"order must be 'width-first' or 'height-first', got {order!r}")
+    check_choice(backend, SEAM_BACKENDS, "backend")
+    check_choice(energy, ("backward", "forward"), "energy")
+    check_choice(order, ("width-first", "height-first"), "order")
     if not (isinstance(step_ratio, (int, float)) and 0 < step_ratio <= 1):
         raise ValueError(f"step_ratio must be a number in (0, 1], got {step_ratio!r}")
     if backend == "lqr":

@@ -43,7 +43,16 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import ShapeError, check_finite, check_positive, check_shape, check_tensor
+from ._checks import (
+    ShapeError,
+    check_box_batch,
+    check_choice,
+    check_finite,
+    check_image,
+    check_positive,
+    check_shape,
+    check_tensor,
+)
 from .mesh import Mesh, signed_quad_areas
 from .warp import map_boxes, warp_image
 
@@ -71,13 +80,6 @@ _OBJECT_REDUCTIONS = ("mean", "sum", "none")
 
 
 # ---------------------------------------------------------------------------- input checks
-def _check_choice(value: Any, name: str, choices: tuple[str, ...]) -> str:
-    if value not in choices:
-        want = ", ".join(repr(c) for c in choices)
-        raise ValueError(f"{name} must be one of {want}, got {value!r}")
-    return str(value)
-
-
 def _check_int(value: Any, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, int):
         raise TypeError(f"{name} must be an int >= {minimum}, got {type(value).__name__}")
@@ -86,37 +88,12 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
     return value
 
 
-def _check_image(obj: Any, name: str) -> Tensor:
-    image = check_tensor(obj, name)
-    check_shape(image, name, ("B", "C", "H", "W"), f"add a batch axis with {name}[None]")
-    if not image.is_floating_point():
-        raise TypeError(
-            f"{name} must be a floating tensor in [0, 1], got {image.dtype}; use {name}.float() / 255"
-        )
-    return image
-
-
 def _check_mesh(mesh: Any, name: str) -> Mesh:
     if not isinstance(mesh, Mesh):
         raise TypeError(
             f"{name} must be an objectir.Mesh, got {type(mesh).__name__}; build one with Mesh.rigid"
         )
     return mesh
-
-
-def _check_boxes(obj: Any, name: str, batch: int | None = None) -> Tensor:
-    boxes = check_tensor(obj, name)
-    check_shape(
-        boxes,
-        name,
-        ("B", "N", 4),
-        f"pass a padded (B, N, 4) [x1, y1, x2, y2] tensor; add a batch axis with {name}[None]",
-    )
-    if not boxes.is_floating_point():
-        raise TypeError(f"{name} must be a floating tensor, got {boxes.dtype}; use {name}.float()")
-    if batch is not None and boxes.shape[0] != batch:
-        raise ShapeError(f"{name} has batch {boxes.shape[0]}, expected {batch} (one row of boxes per image)")
-    return boxes
 
 
 def _check_valid(obj: Any, boxes: Tensor, name: str = "valid") -> Tensor:
@@ -221,16 +198,16 @@ def object_loss(
         >>> bool(object_loss(img, squash, box, box * torch.tensor([0.5, 1, 0.5, 1])) > 0)
         True
     """
-    _check_image(input_image, "input_image")
-    _check_image(output_image, "output_image")
+    check_image(input_image, "input_image")
+    check_image(output_image, "output_image")
     b, c = input_image.shape[:2]
     if tuple(output_image.shape[:2]) != (b, c):
         raise ShapeError(
             f"output_image must have the batch and channels of input_image {(b, c)}, "
             f"got {tuple(output_image.shape[:2])}"
         )
-    _check_boxes(boxes_in, "boxes_in", b)
-    _check_boxes(boxes_out, "boxes_out", b)
+    check_box_batch(boxes_in, "boxes_in", b)
+    check_box_batch(boxes_out, "boxes_out", b)
     if boxes_out.shape[1] != boxes_in.shape[1]:
         raise ShapeError(
             f"boxes_out must hold one box per box of boxes_in ({boxes_in.shape[1]}), "
@@ -239,7 +216,7 @@ def object_loss(
         )
     valid = _check_valid(valid, boxes_in)
     samples = _check_int(samples, "samples", 1)
-    reduction = _check_choice(reduction, "reduction", _OBJECT_REDUCTIONS)
+    reduction = check_choice(reduction, _OBJECT_REDUCTIONS, "reduction")
 
     dt = torch.promote_types(input_image.dtype, output_image.dtype)
     n = boxes_in.shape[1]
@@ -370,7 +347,7 @@ def edge_weights(
         [[1.0, 1.0, 0.0], [0.0, 0.0, 0.0]]
     """
     _check_mesh(mesh_in, "mesh_in")
-    mode = _check_choice(mode, "mode", _BETA_MODES)
+    mode = check_choice(mode, _BETA_MODES, "mode")
     samples = _check_int(samples, "samples", 2 if mode == "all" else 1)
     if boxes is None and importance is None:
         raise ValueError(
@@ -379,13 +356,13 @@ def edge_weights(
     dt, dev = mesh_in.dtype, mesh_in.device
     batches = [mesh_in.batch_size]
     if boxes is not None:
-        _check_boxes(boxes, "boxes")
+        check_box_batch(boxes, "boxes")
         valid_t = _check_valid(valid, boxes)
         batches.append(boxes.shape[0])
     elif valid is not None:
         raise ValueError("valid was given without boxes; pass the boxes it refers to or valid=None")
     if importance is not None:
-        _check_image(importance, "importance")
+        check_image(importance, "importance")
         if importance.shape[1] != 1:
             raise ShapeError(
                 f"importance must have shape (B, 1, H, W), got {tuple(importance.shape)}; keep one channel"
@@ -514,7 +491,7 @@ def geometric_loss(
             f"mesh_in and mesh_out must have the same grid, got {mesh_in.grid} and {mesh_out.grid}; "
             "build both with the same grid=(U, V)"
         )
-    reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+    reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
     u, v = mesh_in.grid
     check_tensor(beta_u, "beta_u")
     check_tensor(beta_v, "beta_v")
@@ -590,7 +567,7 @@ def boundary_loss(mesh_out: Mesh, *, reduction: str = "sum") -> Tensor:
         2.0
     """
     _check_mesh(mesh_out, "mesh_out")
-    reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+    reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
     f = mesh_out.motion()
     h, w = mesh_out.size
     u, v = mesh_out.grid
@@ -656,7 +633,7 @@ def fold_loss(mesh: Mesh, *, min_area: float = 0.05, reduction: str = "sum") -> 
     """
     _check_mesh(mesh, "mesh")
     min_area = check_positive(min_area, "min_area")
-    reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+    reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
     (h, w), (u, v) = mesh.size, mesh.grid
     ref = (h / u) * (w / v)  # twice a rigid corner triangle, as signed_quad_areas measures it
     rel = signed_quad_areas(mesh.quads()) / ref  # (B, U, V, 4)
@@ -686,7 +663,7 @@ class ObjectLoss(nn.Module):
     def __init__(self, samples: int = 32, reduction: str = "mean") -> None:
         super().__init__()
         self.samples = _check_int(samples, "samples", 1)
-        self.reduction = _check_choice(reduction, "reduction", _OBJECT_REDUCTIONS)
+        self.reduction = check_choice(reduction, _OBJECT_REDUCTIONS, "reduction")
 
     def forward(
         self,
@@ -731,7 +708,7 @@ class GeometricLoss(nn.Module):
             self.register_buffer("scale", scale, persistent=False)
         else:
             self.scale = None if scale is None else check_positive(scale, "scale")
-        self.reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+        self.reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
 
     def forward(self, mesh_in: Mesh, mesh_out: Mesh, beta_u: Tensor, beta_v: Tensor) -> Tensor:
         return geometric_loss(mesh_in, mesh_out, beta_u, beta_v, scale=self.scale, reduction=self.reduction)
@@ -753,7 +730,7 @@ class BoundaryLoss(nn.Module):
 
     def __init__(self, reduction: str = "sum") -> None:
         super().__init__()
-        self.reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+        self.reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
 
     def forward(self, mesh_out: Mesh) -> Tensor:
         return boundary_loss(mesh_out, reduction=self.reduction)
@@ -777,7 +754,7 @@ class FoldLoss(nn.Module):
     def __init__(self, min_area: float = 0.05, reduction: str = "sum") -> None:
         super().__init__()
         self.min_area = check_positive(min_area, "min_area")
-        self.reduction = _check_choice(reduction, "reduction", _MESH_REDUCTIONS)
+        self.reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
 
     def forward(self, mesh: Mesh) -> Tensor:
         return fold_loss(mesh, min_area=self.min_area, reduction=self.reduction)
@@ -837,7 +814,7 @@ class ObjectIRLoss(nn.Module):
             self.register_buffer("scale", scale, persistent=False)
         else:
             self.scale = None if scale is None else check_positive(scale, "scale")
-        self.beta_mode = _check_choice(beta_mode, "beta_mode", _BETA_MODES)
+        self.beta_mode = check_choice(beta_mode, _BETA_MODES, "beta_mode")
         self.samples = _check_int(samples, "samples", 1)
 
     def forward(
@@ -866,10 +843,10 @@ class ObjectIRLoss(nn.Module):
         Returns:
             ``{"total", "object", "geometric", "boundary"}``, each a scalar tensor (batch mean).
         """
-        _check_image(image, "image")
+        check_image(image, "image")
         _check_mesh(mesh_in, "mesh_in")
         _check_mesh(mesh_out, "mesh_out")
-        _check_boxes(boxes, "boxes", image.shape[0])
+        check_box_batch(boxes, "boxes", image.shape[0])
         valid_t = _check_valid(valid, boxes)
         output = (
             warper(image, mesh_in, mesh_out) if warper is not None else warp_image(image, mesh_in, mesh_out)

@@ -21,68 +21,21 @@ Convention:
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
-import torch
 
-from ._checks import ShapeError, check_positive
+from ._checks import ShapeError, as_box_array, check_choice, check_positive
 
 __all__ = ["distortion_error", "scale_retention"]
 
 _REDUCTIONS = ("mean", "sum", "none")
 
 
-def _as_boxes(boxes: Any, name: str, *, allow_missing: bool) -> np.ndarray:
-    """``boxes`` as a float64 ``(N, 4)`` array; ``None`` rows become NaN where ``allow_missing``."""
-    fix = f"pass {name} as an (N, 4) array of [x1, y1, x2, y2] rows"
-    if isinstance(boxes, torch.Tensor):
-        arr = boxes.detach().to("cpu", torch.float64).numpy()
-    elif isinstance(boxes, np.ndarray) and boxes.dtype != object:
-        if not (np.issubdtype(boxes.dtype, np.number) or boxes.dtype == np.bool_):
-            raise TypeError(f"{name} must hold numbers, got dtype {boxes.dtype}; {fix}")
-        arr = boxes.astype(np.float64)
-    elif isinstance(boxes, (Sequence, np.ndarray)) and not isinstance(boxes, (str, bytes)):
-        rows = []
-        for k, row in enumerate(boxes.tolist() if isinstance(boxes, np.ndarray) else boxes):
-            if row is None:
-                if not allow_missing:
-                    raise ValueError(
-                        f"{name}[{k}] is None; every input object needs a box (only boxes_out may mark "
-                        "vanished objects with None)"
-                    )
-                rows.append([math.nan] * 4)
-                continue
-            if isinstance(row, torch.Tensor):
-                row = row.tolist()
-            if not isinstance(row, (Sequence, np.ndarray)) or isinstance(row, (str, bytes)) or len(row) != 4:
-                raise ShapeError(f"{name}[{k}] must be a box [x1, y1, x2, y2], got {row!r}; {fix}")
-            try:
-                rows.append([float(x) for x in row])
-            except (TypeError, ValueError):
-                raise TypeError(f"{name}[{k}] must hold 4 numbers, got {row!r}") from None
-        arr = np.asarray(rows, dtype=np.float64).reshape(-1, 4)
-    else:
-        raise TypeError(
-            f"{name} must be a tensor, a numpy array or a list of boxes, got {type(boxes).__name__}"
-        )
-    if arr.size == 0:
-        arr = arr.reshape(0, 4)
-    if arr.ndim != 2 or arr.shape[1] != 4:
-        raise ShapeError(
-            f"{name} must have shape (N, 4), got {arr.shape}; {fix} "
-            "(one image at a time; a single box is [box])"
-        )
-    if np.isinf(arr).any():
-        raise ValueError(f"{name} contains inf; clip the boxes to the image")
-    return arr
-
-
 def _pair(boxes_in: Any, boxes_out: Any) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Checked input boxes, output boxes and the ``(N,)`` mask of vanished objects."""
-    bi = _as_boxes(boxes_in, "boxes_in", allow_missing=False)
-    bo = _as_boxes(boxes_out, "boxes_out", allow_missing=True)
+    bi = as_box_array(boxes_in, "boxes_in", allow_missing=False)
+    bo = as_box_array(boxes_out, "boxes_out", allow_missing=True)
     if np.isnan(bi).any():
         raise ValueError("boxes_in contains NaN; every input object needs a finite box")
     w, h = bi[:, 2] - bi[:, 0], bi[:, 3] - bi[:, 1]
@@ -106,12 +59,6 @@ def _reduce(values: np.ndarray, reduction: str) -> float | np.ndarray:
     if reduction == "sum":
         return float(values.sum())
     return float(values.mean()) if values.size else math.nan
-
-
-def _check_reduction(reduction: str) -> str:
-    if reduction not in _REDUCTIONS:
-        raise ValueError(f"reduction must be one of 'mean', 'sum', 'none', got {reduction!r}")
-    return reduction
 
 
 def distortion_error(boxes_in: Any, boxes_out: Any, *, reduction: str = "mean") -> float | np.ndarray:
@@ -149,7 +96,7 @@ def distortion_error(boxes_in: Any, boxes_out: Any, *, reduction: str = "mean") 
         >>> distortion_error(boxes_in, [[0, 0, 5, 10], None], reduction="none").tolist()
         [0.0, 1.0]
     """
-    reduction = _check_reduction(reduction)
+    reduction = check_choice(reduction, _REDUCTIONS, "reduction")
     bi, bo, vanished = _pair(boxes_in, boxes_out)
     ar_in = (bi[:, 2] - bi[:, 0]) / (bi[:, 3] - bi[:, 1])
     with np.errstate(invalid="ignore", divide="ignore"):
@@ -192,7 +139,7 @@ def scale_retention(
         >>> scale_retention(boxes_in, boxes_out, scale=0.5, reduction="none").tolist()
         [2.0, 0.0]
     """
-    reduction = _check_reduction(reduction)
+    reduction = check_choice(reduction, _REDUCTIONS, "reduction")
     s = check_positive(scale, "scale")
     bi, bo, vanished = _pair(boxes_in, boxes_out)
     area_in = (bi[:, 2] - bi[:, 0]) * (bi[:, 3] - bi[:, 1])

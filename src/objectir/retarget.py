@@ -31,7 +31,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from ._checks import ShapeError, check_grid, check_size
+from ._checks import ShapeError, as_boxes, check_choice, check_grid, check_image, check_size
 from ._convert import from_tensor, to_tensor
 from .axis import AxisConfig, area_prefilter, axis_resample, solve_axis_mesh
 from .mesh import Mesh, uses_inverse_deformation
@@ -215,6 +215,10 @@ def target_size(
     return h2, w2
 
 
+# the old private name, still imported by benchmarks/net.py: use objectir.as_boxes
+_as_boxes = as_boxes
+
+
 def _cap_boxes(t: Tensor, name: str = "boxes", *, stacklevel: int = 3) -> Tensor:
     """Keep the :data:`MAX_BOXES` largest of ``(N, 4)`` boxes (in their order), warning when any go."""
     if t.shape[0] <= MAX_BOXES:
@@ -228,49 +232,6 @@ def _cap_boxes(t: Tensor, name: str = "boxes", *, stacklevel: int = 3) -> Tensor
         stacklevel=stacklevel,
     )
     return t[keep]
-
-
-def _as_boxes(
-    boxes: Any, in_size: tuple[int, int], name: str = "boxes", *, keep_graph: bool = False
-) -> Tensor:
-    """Validate user boxes: ``(N, 4)`` finite, ``x2 > x1``, ``y2 > y1``, inside the image.
-
-    Returns a float64 CPU tensor; with ``keep_graph`` a tensor that requires grad keeps its
-    autograd graph (checked on a detached copy)."""
-    if keep_graph and isinstance(boxes, Tensor) and boxes.requires_grad:
-        checked = _as_boxes(boxes, in_size, name)
-        return boxes.to(device="cpu", dtype=torch.float64).reshape(checked.shape)
-    if isinstance(boxes, Tensor):
-        t = boxes.detach().to(torch.float64).cpu()
-    else:
-        try:
-            t = torch.as_tensor(np.asarray(boxes, dtype=np.float64))
-        except (TypeError, ValueError):
-            raise TypeError(
-                f"{name} must be an (N, 4) array of [x1, y1, x2, y2], got {type(boxes).__name__}"
-            ) from None
-    if t.numel() == 0:
-        return t.reshape(0, 4)
-    if t.ndim == 1 and t.shape[0] == 4:
-        t = t[None]
-    if t.ndim != 2 or t.shape[1] != 4:
-        raise ShapeError(f"{name} must have shape (N, 4) [x1, y1, x2, y2], got {tuple(t.shape)}")
-    if not bool(torch.isfinite(t).all()):
-        raise ValueError(f"{name} contains NaN or inf")
-    h, w = in_size
-    bad = (t[:, 2] <= t[:, 0]) | (t[:, 3] <= t[:, 1])
-    if bool(bad.any()):
-        k = int(bad.nonzero()[0])
-        raise ValueError(f"{name}[{k}] = {t[k].tolist()} needs x2 > x1 and y2 > y1 ([x1, y1, x2, y2] pixels)")
-    tol = 1e-6 * max(h, w)
-    out = (t[:, 0] < -tol) | (t[:, 1] < -tol) | (t[:, 2] > w + tol) | (t[:, 3] > h + tol)
-    if bool(out.any()):
-        k = int(out.nonzero()[0])
-        raise ValueError(
-            f"{name}[{k}] = {t[k].tolist()} lies outside the {w}x{h} image (x in [0, {w}], y in [0, {h}]); "
-            "clip it to the image"
-        )
-    return t
 
 
 def _as_importance(importance: Any, image: Tensor) -> Tensor | None:
@@ -406,8 +367,7 @@ class Retargeter(nn.Module):
         super().__init__()
         if model is not None and not isinstance(model, nn.Module):
             raise TypeError(f"model must be an nn.Module or None, got {type(model).__name__}")
-        if enlargement not in ("inverse", "forward"):
-            raise ValueError(f"enlargement must be 'inverse' or 'forward', got {enlargement!r}")
+        check_choice(enlargement, ("inverse", "forward"), "enlargement")
         if not isinstance(work_area, int) or work_area < 64:
             raise ValueError(f"work_area must be an int >= 64 pixels, got {work_area!r}")
         self.model = model
@@ -671,6 +631,7 @@ class Retargeter(nn.Module):
         Returns:
             A :class:`RetargetResult` (``image`` is the output tensor itself).
         """
+        image = check_image(image, "image")
         spec = resolve_method(method, self)
         size = target_size((image.shape[-2], image.shape[-1]), size=size, max_pixels=max_pixels)
         in_dtype = image.dtype
@@ -811,9 +772,9 @@ def retarget(
             for bx in boxes
         )
     ):
-        box_list = [_as_boxes(bx, (h, w), f"boxes[{i}]", keep_graph=grad) for i, bx in enumerate(boxes)]
+        box_list = [as_boxes(bx, (h, w), f"boxes[{i}]", keep_graph=grad) for i, bx in enumerate(boxes)]
     else:
-        one = _as_boxes(boxes, (h, w), keep_graph=grad)
+        one = as_boxes(boxes, (h, w), keep_graph=grad)
         box_list = [one] * tensor.shape[0]
     with contextlib.nullcontext() if grad else torch.no_grad():
         res = r(tensor, out_size, box_list, method=method, importance=importance, max_pixels=max_pixels)

@@ -32,6 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from ._checks import check_choice, check_image
 from .losses import boundary_loss, object_loss
 from .mesh import Mesh, _snap_boundary, signed_quad_areas, uses_inverse_deformation
 from .warp import map_boxes, warp_image
@@ -341,8 +342,8 @@ def solve_mesh(
         >>> src.is_rigid(), tgt.size, bool(tgt.folded().any())
         (True, (32, 24), False)
     """
-    if enlargement not in ("inverse", "forward"):
-        raise ValueError(f"enlargement must be 'inverse' or 'forward', got {enlargement!r}")
+    image = check_image(image, "image")
+    check_choice(enlargement, ("inverse", "forward"), "enlargement")
     cfg = cfg or SolverConfig()
     # the solver's meshes are constants of its inputs (an optimisation, not differentiated
     # through): detached, so the refinement's own backward passes never reach the caller's graph

@@ -27,11 +27,11 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from ._checks import ShapeError, check_positive, check_size
+from ._checks import ShapeError, as_boxes, check_positive, check_size
 from ._convert import from_tensor, to_tensor
 from .mesh import Mesh
 from .methods import get_method
-from .retarget import Retargeter, RetargetResult, _as_boxes, target_size
+from .retarget import Retargeter, RetargetResult, target_size
 from .warp import map_points, warp_image
 
 __all__ = ["Retarget"]
@@ -248,7 +248,7 @@ class Retarget(nn.Module):
                 t = _plain(bx) if isinstance(bx, Tensor) else torch.as_tensor(bx, dtype=torch.float64)
                 t = t if t.is_floating_point() else t.to(torch.float64)
                 name = self.boxes_key if b == 1 else f"{self.boxes_key}[{i}]"
-                box_list.append(_as_boxes(_to_xyxy(t, fmt), (h, w), name, keep_graph=True))
+                box_list.append(as_boxes(_to_xyxy(t, fmt), (h, w), name, keep_graph=True))
         res = self.retargeter(tensor, size, box_list, method=self.method)
         out_image = _rewrap(from_tensor(res.tensor, spec), image)
         updates: dict[Any, Any] = {}

@@ -22,7 +22,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ._checks import ShapeError, check_finite, check_tensor
+from ._checks import ShapeError, check_finite, check_image, check_tensor
 from .mesh import Mesh
 
 __all__ = ["draw_boxes", "draw_mesh", "save_image", "side_by_side"]
@@ -30,25 +30,10 @@ __all__ = ["draw_boxes", "draw_mesh", "save_image", "side_by_side"]
 _CHANNELS = (1, 3, 4)
 
 
-def _check_image(image: Tensor, name: str) -> tuple[Tensor, bool]:
-    """Return ``image`` as ``(B, C, H, W)`` and whether it arrived as ``(C, H, W)``."""
-    check_tensor(image, name)
-    if image.ndim not in (3, 4):
-        raise ShapeError(
-            f"{name} must have shape (C, H, W) or (B, C, H, W), got {tuple(image.shape)}; "
-            "pass one image or a batch of images"
-        )
-    if not image.is_floating_point():
-        raise TypeError(
-            f"{name} must be a floating tensor in [0, 1], got {image.dtype}; use objectir.to_tensor({name})"
-        )
-    img = image[None] if image.ndim == 3 else image
-    if img.shape[1] not in _CHANNELS:
-        raise ShapeError(
-            f"{name} must have 1, 3 or 4 channels (grey, RGB, RGBA), got {img.shape[1]} in shape "
-            f"{tuple(image.shape)}; channels come first: (C, H, W)"
-        )
-    return img, image.ndim == 3
+def _batched(image: Tensor, name: str) -> tuple[Tensor, bool]:
+    """``image`` checked and as ``(B, C, H, W)``, and whether it arrived as one ``(C, H, W)`` image."""
+    img = check_image(image, name, channels=_CHANNELS, unbatched=True, fix=f"objectir.to_tensor({name})")
+    return (img[None], True) if img.ndim == 3 else (img, False)
 
 
 def _check_thickness(thickness: int) -> int:
@@ -151,7 +136,7 @@ def draw_mesh(
         >>> out[0, 2, 2].item(), out.shape
         (0.0, torch.Size([3, 9, 9]))
     """
-    img, squeeze = _check_image(image, "image")
+    img, squeeze = _batched(image, "image")
     if not isinstance(mesh, Mesh):
         raise TypeError(f"mesh must be an objectir.Mesh, got {type(mesh).__name__}")
     k = _check_thickness(thickness)
@@ -217,7 +202,7 @@ def draw_boxes(
          [0, 1, 1, 1, 1, 1, 1, 0],
          [0, 0, 0, 0, 0, 0, 0, 0]]
     """
-    img, squeeze = _check_image(image, "image")
+    img, squeeze = _batched(image, "image")
     check_tensor(boxes, "boxes")
     k = _check_thickness(thickness)
     b = img.shape[0]
@@ -297,7 +282,7 @@ def side_by_side(
         raise ValueError(f"height must be None or an int >= 1 (pixels), got {height!r}")
     panels = []
     for k, im in enumerate(images):
-        img, _ = _check_image(im, f"images[{k}]")
+        img, _ = _batched(im, f"images[{k}]")
         first = images[0]
         if k > 0:
             if im.ndim != first.ndim or (im.ndim == 4 and im.shape[0] != first.shape[0]):
@@ -365,7 +350,7 @@ def save_image(tensor: Tensor, path: str | os.PathLike[str]) -> None:
     """
     from ._io import write_image
 
-    img, _ = _check_image(tensor, "tensor")
+    img, _ = _batched(tensor, "tensor")
     if img.shape[0] != 1:
         raise ShapeError(
             f"tensor must be one image (C, H, W) or (1, C, H, W), got {tuple(tensor.shape)}; "

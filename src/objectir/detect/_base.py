@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from .._checks import ShapeError, check_shape, check_tensor
+from .._checks import ShapeError, check_image, check_shape, check_tensor
 
 __all__ = [
     "Detections",
@@ -399,18 +399,6 @@ def filter_boxes(
 # Running a detector safely
 
 
-def _check_image(image: Any, name: str = "image") -> Tensor:
-    img = check_tensor(image, name)
-    check_shape(img, name, ("B", "C", "H", "W"), f"add a batch axis with {name}[None]")
-    if img.shape[1] not in (1, 3, 4):
-        raise ShapeError(f"{name} must have 1, 3 or 4 channels (gray, RGB, RGBA), got {img.shape[1]}")
-    if not img.is_floating_point():
-        raise TypeError(
-            f"{name} must be a floating tensor in [0, 1], got {img.dtype}; use {name}.float() / 255"
-        )
-    return img
-
-
 def _validate(det: Any, name: str, size: tuple[int, int], like: Tensor) -> Detections:
     """Check one image's detections (shape, finite, corner order) and clip them to the image."""
     det = _as_detections(det, name, like)
@@ -439,7 +427,7 @@ def run_detector(image: Tensor, detector: Any = "default") -> list[Detections]:
         >>> run_detector(torch.rand(1, 3, 8, 8), lambda im: [[-2.0, 1.0, 5.0, 20.0]])[0].boxes
         tensor([[0., 1., 5., 8.]])
     """
-    image = _check_image(image)
+    image = check_image(image, channels=(1, 3, 4))
     det = get_detector(detector)
     name = detector if isinstance(detector, str) else _detector_name(det)
     try:

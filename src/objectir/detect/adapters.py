@@ -21,7 +21,8 @@ import numpy as np
 import torch
 from torch import Tensor
 
-from ._base import Detections, _check_image, register_detector
+from .._checks import check_image
+from ._base import Detections, register_detector
 
 __all__ = ["TorchvisionDetector", "YOLODetector"]
 
@@ -131,7 +132,7 @@ class YOLODetector:
 
     def __call__(self, image: Tensor) -> list[Detections]:
         """Detect objects in each image of the ``(B, C, H, W)`` batch."""
-        image = _check_image(image)
+        image = check_image(image, channels=(1, 3, 4))
         x = (_rgb3(image.detach()).float().clamp(0, 1) * 255).round().to(torch.uint8)
         arrays = [np.ascontiguousarray(a.permute(1, 2, 0).cpu().numpy()[..., ::-1]) for a in x]  # RGB -> BGR
         predict = self.model.predict if hasattr(self.model, "predict") else self.model
@@ -205,7 +206,7 @@ class TorchvisionDetector:
 
     def __call__(self, image: Tensor) -> list[Detections]:
         """Detect objects in each image of the ``(B, C, H, W)`` batch."""
-        image = _check_image(image)
+        image = check_image(image, channels=(1, 3, 4))
         x = _rgb3(image.detach())
         params = (
             next(iter(self.model.parameters()), None) if isinstance(self.model, torch.nn.Module) else None

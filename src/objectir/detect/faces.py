@@ -19,7 +19,8 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-from ._base import Detections, _check_image, get_detector, register_detector
+from .._checks import check_image
+from ._base import Detections, get_detector, register_detector
 from .saliency import SaliencyDetector, box_iou
 
 __all__ = ["CombinedDetector", "FaceDetector"]
@@ -115,7 +116,7 @@ class FaceDetector:
     def __call__(self, image: Tensor) -> list[Detections]:
         """Detect faces in each image of the ``(B, C, H, W)`` batch."""
         cv2 = self._cv2
-        image = _check_image(image)
+        image = check_image(image, channels=(1, 3, 4))
         h, w = int(image.shape[-2]), int(image.shape[-1])
         s = min(1.0, self.max_side / max(h, w))
         hs, ws = max(1, round(h * s)), max(1, round(w * s))
@@ -193,7 +194,7 @@ class CombinedDetector:
         """Detect with every detector and merge, per image of the ``(B, C, H, W)`` batch."""
         from ._base import _validate
 
-        image = _check_image(image)
+        image = check_image(image, channels=(1, 3, 4))
         size = (int(image.shape[-2]), int(image.shape[-1]))
         runs = []
         for d in self.detectors:

@@ -23,7 +23,8 @@ import torch.nn.functional as F
 from scipy import ndimage as ndi  # type: ignore[import-untyped]
 from torch import Tensor
 
-from ._base import Detections, _check_image, register_detector
+from .._checks import check_choice, check_image
+from ._base import Detections, register_detector
 from ._proposals import selective_search, threshold_components
 
 __all__ = ["SALIENCY_METHODS", "SaliencyDetector", "box_iou", "importance_map", "saliency_map"]
@@ -165,12 +166,6 @@ def _saliency_np(rgb: np.ndarray, method: str) -> np.ndarray:
     return _normalize(_mbd(lab) + _border_contrast(lab))
 
 
-def _check_method(method: str) -> str:
-    if method not in SALIENCY_METHODS:
-        raise ValueError(f"method must be one of {', '.join(SALIENCY_METHODS)}, got {method!r}")
-    return method
-
-
 def saliency_map(image: Tensor, method: str = "mbd+bc", size: int = 160) -> Tensor:
     """Saliency of each image at working resolution (longer side ``size``), in [0, 1].
 
@@ -201,8 +196,8 @@ def saliency_map(image: Tensor, method: str = "mbd+bc", size: int = 160) -> Tens
         >>> s.shape, bool(s[0, 0, 15, 22] > 0.9), bool(s[0, 0, 2, 2] < 0.1)
         (torch.Size([1, 1, 30, 45]), True, True)
     """
-    image = _check_image(image)
-    _check_method(method)
+    image = check_image(image, channels=(1, 3, 4))
+    check_choice(method, SALIENCY_METHODS, "method")
     if not isinstance(size, int) or size < 8:
         raise ValueError(f"size must be an int >= 8 (pixels of the longer side), got {size!r}")
     rgb = _small_rgb(image, size)
@@ -346,11 +341,10 @@ class SaliencyDetector:
         max_area: float = 0.5,
         segment_scale: float = 100.0,
     ) -> None:
-        self.method = _check_method(method)
+        self.method = check_choice(method, SALIENCY_METHODS, "method")
         if not isinstance(size, int) or size < 8:
             raise ValueError(f"size must be an int >= 8, got {size!r}")
-        if proposals not in ("selective", "threshold"):
-            raise ValueError(f"proposals must be 'selective' or 'threshold', got {proposals!r}")
+        check_choice(proposals, ("selective", "threshold"), "proposals")
         if not isinstance(max_boxes, int) or max_boxes < 0:
             raise ValueError(f"max_boxes must be an int >= 0, got {max_boxes!r}")
         for v, n in (
@@ -399,7 +393,7 @@ class SaliencyDetector:
 
     def __call__(self, image: Tensor) -> list[Detections]:
         """Detect salient objects in each image of the ``(B, C, H, W)`` batch."""
-        image = _check_image(image)
+        image = check_image(image, channels=(1, 3, 4))
         h, w = int(image.shape[-2]), int(image.shape[-1])
         rgb = _small_rgb(image, self.size)
         hs, ws = rgb.shape[1:3]

@@ -16,6 +16,7 @@ from typing import Any
 import torch  # noqa: F401  (used by the doctest)
 from torch import nn
 
+from .._checks import check_choice
 from .objectir_net import INPUTS, MeshNet, ObjectIRNet, box_channels
 from .resnet import Bottleneck, ResNet50Backbone, backbone_state_dict_keys, load_backbone_state_dict
 from .small import ObjectIRSmall
@@ -64,8 +65,7 @@ def build_model(arch: str, **config: Any) -> MeshNet:
         >>> build_model("objectir_small", grid=[4, 4]).grid
         (4, 4)
     """
-    if arch not in ARCHS:
-        raise ValueError(f"arch must be one of {sorted(ARCHS)}, got {arch!r}")
+    check_choice(arch, sorted(ARCHS), "arch")
     kw: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in config.items()}
     return ARCHS[arch](**kw)
 
