@@ -9,7 +9,7 @@ Usage::
     python examples/retarget_photo.py [PHOTO] [--boxes x1,y1,x2,y2 ...] [-o comparison.png]
 
 Without PHOTO it uses the sample photo bundled with objectir (Chelsea the cat, CC0); without
---boxes the built-in detector finds the objects.
+--boxes the default method finds what to protect itself (faces, the saliency map, edges).
 """
 
 from __future__ import annotations
