@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -243,6 +244,20 @@ class TestScoreStudy:
         saved = json.loads((study / "scores.json").read_text())
         assert saved == scores
         assert "| crop vs scale | 0.5x | 9 / 0 / 0 | 1.00 |" in (study / "scores.md").read_text()
+
+    @pytest.mark.skipif(sys.platform == "win32", reason="POSIX permissions")
+    def test_written_atomically_with_usual_permissions(self, study: Path) -> None:
+        """Study and score files are written through objectir._io.atomic_write: the usual
+        0o666 & ~umask permissions (not mkstemp's 0o600), no temporary files left behind."""
+        answer(study, side_of("crop"))
+        score_study(study)
+        mask = os.umask(0)
+        os.umask(mask)
+        want = 0o666 & ~mask
+        for p in [study / "scores.json", study / "scores.md", study / "key" / "study.json",
+                  *sorted((study / "rater_1").iterdir())]:  # fmt: skip
+            assert p.stat().st_mode & 0o777 == want, p
+        assert not [p for p in study.rglob("*.tmp")]
 
     def test_ties_count_half(self, study: Path) -> None:
         """Rater 1 picks crop, raters 2 and 3 answer '=': preference (3 + 6/2) / 9 per ratio."""

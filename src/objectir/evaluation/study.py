@@ -44,6 +44,8 @@ from typing import Any
 
 import numpy as np
 
+from .._io import atomic_write, write_text
+
 __all__ = ["INSTRUCTION", "make_study", "register", "score_study"]
 
 #: The neutral instruction given to every rater (also written into each rater's INSTRUCTIONS.md).
@@ -217,17 +219,6 @@ Leave a line with `"choice": null` if you skip a sheet. Send back the whole file
 """
 
 
-def _write_text_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 def _is_study(folder: Path) -> bool:
     return (folder / "key" / "study.json").is_file()
 
@@ -350,7 +341,7 @@ def make_study(
                 sheet = _sheet(
                     inputs[image], outputs[(side_a, image, ratio)], outputs[(side_b, image, ratio)], height
                 )
-                sheet.save(folder / fname, format="PNG")
+                atomic_write(folder / fname, lambda tmp, sheet=sheet: sheet.save(tmp, format="PNG"))
                 key_lines.append(
                     {
                         "rater": k,
@@ -365,9 +356,9 @@ def make_study(
                     }
                 )
                 answers.append(json.dumps({"file": fname, "choice": None, "strength": None, "reason": ""}))
-            (folder / "answers.jsonl").write_text("\n".join(answers) + "\n")
-            (folder / "INSTRUCTIONS.md").write_text(_rater_instructions(n, digits))
-        (tmp / "key" / "key.jsonl").write_text("".join(json.dumps(line) + "\n" for line in key_lines))
+            write_text(folder / "answers.jsonl", "\n".join(answers) + "\n")
+            write_text(folder / "INSTRUCTIONS.md", _rater_instructions(n, digits))
+        write_text(tmp / "key" / "key.jsonl", "".join(json.dumps(line) + "\n" for line in key_lines))
         from .. import __version__
 
         meta = {
@@ -391,7 +382,7 @@ def make_study(
             "objectir": __version__,
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
-        (tmp / "key" / "study.json").write_text(json.dumps(meta, indent=2) + "\n")
+        write_text(tmp / "key" / "study.json", json.dumps(meta, indent=2) + "\n")
         _install(tmp, out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -532,7 +523,8 @@ def _compute_outputs(
 def _save_png(img: np.ndarray, path: Path) -> None:
     from PIL import Image
 
-    Image.fromarray(np.ascontiguousarray(img[..., :3])).save(path, format="PNG")
+    pil = Image.fromarray(np.ascontiguousarray(img[..., :3]))
+    atomic_write(path, lambda tmp: pil.save(tmp, format="PNG"))
 
 
 def _install(tmp: Path, out: Path) -> None:
@@ -808,8 +800,8 @@ def score_study(folder: str | os.PathLike[str], *, write: bool = True, force: bo
     }
     scores = dict(_nan_to_none(scores))
     if write:
-        _write_text_atomic(root / "scores.json", json.dumps(scores, indent=2, allow_nan=False) + "\n")
-        _write_text_atomic(root / "scores.md", _markdown(scores))
+        write_text(root / "scores.json", json.dumps(scores, indent=2, allow_nan=False) + "\n")
+        write_text(root / "scores.md", _markdown(scores))
     return scores
 
 
