@@ -341,7 +341,7 @@ def make_study(
                 sheet = _sheet(
                     inputs[image], outputs[(side_a, image, ratio)], outputs[(side_b, image, ratio)], height
                 )
-                atomic_write(folder / fname, lambda tmp, sheet=sheet: sheet.save(tmp, format="PNG"))
+                _save_pil(sheet, folder / fname)
                 key_lines.append(
                     {
                         "rater": k,
@@ -523,8 +523,12 @@ def _compute_outputs(
 def _save_png(img: np.ndarray, path: Path) -> None:
     from PIL import Image
 
-    pil = Image.fromarray(np.ascontiguousarray(img[..., :3]))
-    atomic_write(path, lambda tmp: pil.save(tmp, format="PNG"))
+    _save_pil(Image.fromarray(np.ascontiguousarray(img[..., :3])), path)
+
+
+def _save_pil(image: Any, path: Path) -> None:
+    """Save a PIL image as PNG at ``path`` atomically."""
+    atomic_write(path, lambda tmp: image.save(tmp, format="PNG"))
 
 
 def _install(tmp: Path, out: Path) -> None:
