@@ -47,10 +47,23 @@ def _pair(boxes_in: Any, boxes_out: Any) -> tuple[np.ndarray, np.ndarray, np.nda
             f"boxes_out must have one row per input box ({bi.shape[0]}), got {bo.shape[0]}; "
             "mark a vanished object with a None row instead of dropping it"
         )
+    return bi, bo, _vanished(bo)
+
+
+def _vanished(boxes_out: np.ndarray) -> np.ndarray:
+    """The ``(N,)`` mask of objects that vanished from the output: the one rule of the metrics.
+
+    An output box vanished when its row holds a NaN (a ``None`` row) or its width or height is not
+    ``> 0``.
+
+    Example:
+        >>> _vanished(np.array([[0.0, 0.0, 4.0, 4.0], [2.0, 0.0, 2.0, 4.0], [np.nan] * 4]))
+        array([False,  True,  True])
+    """
     with np.errstate(invalid="ignore"):
-        wo, ho = bo[:, 2] - bo[:, 0], bo[:, 3] - bo[:, 1]
-        vanished = np.isnan(bo).any(axis=1) | ~(wo > 0) | ~(ho > 0)
-    return bi, bo, vanished
+        wo, ho = boxes_out[:, 2] - boxes_out[:, 0], boxes_out[:, 3] - boxes_out[:, 1]
+        gone: np.ndarray = np.isnan(boxes_out).any(axis=1) | ~(wo > 0) | ~(ho > 0)
+    return gone
 
 
 def _reduce(values: np.ndarray, reduction: str) -> float | np.ndarray:

@@ -11,6 +11,8 @@ from typing import Any
 
 import numpy as np
 
+from .._annotations import image_size, load_boxes_file
+
 # ----------------------------------------------------------------------------- data
 
 
@@ -144,7 +146,7 @@ def _readable_size(path: Path) -> tuple[int, int]:
     from PIL import Image, UnidentifiedImageError
 
     try:
-        return _image_size(path)
+        return image_size(path)
     except (UnidentifiedImageError, OSError, SyntaxError, ValueError) as err:
         if isinstance(err, PermissionError):
             raise
@@ -190,8 +192,6 @@ def _checked_boxes(boxes: Any, ref: str, ann: Path, size: tuple[int, int]) -> tu
 
 def _entries(raw: Any, ann: Path) -> list[tuple[str, list[list[float]], list[str]]]:
     """``(image reference, boxes, labels)`` per image of a parsed annotation file."""
-    from ..cli import load_boxes_file
-
     entries: list[tuple[str, list[list[float]], list[str]]] = []
     if (
         isinstance(raw, dict)
@@ -281,13 +281,3 @@ def load_published(
             )
         )
     return out
-
-
-# ----------------------------------------------------------------------------- methods
-
-
-def _image_size(path: Path) -> tuple[int, int]:
-    from PIL import Image
-
-    with Image.open(path) as im:
-        return int(im.size[1]), int(im.size[0])

@@ -9,14 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from ..metrics import distortion_error, scale_retention
-
-
-def _vanished(boxes_out: np.ndarray) -> np.ndarray:
-    with np.errstate(invalid="ignore"):
-        w, h = boxes_out[:, 2] - boxes_out[:, 0], boxes_out[:, 3] - boxes_out[:, 1]
-        gone: np.ndarray = np.isnan(boxes_out).any(axis=1) | ~(w > 0) | ~(h > 0)
-        return gone
+from ..metrics import _vanished, distortion_error, scale_retention
 
 
 def _score(

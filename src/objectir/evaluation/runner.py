@@ -14,7 +14,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from .data import Sample, _image_size, load_dataset, load_published
+from .._annotations import image_size
+from .data import Sample, load_dataset, load_published
 from .measures import _score, perceptual_measures, point_map_of
 from .methods import MethodOutput, _warm_up, available_methods, label, run_method
 from .report import EvalReport, _aggregate, _checks, _machine, _ratio_key
@@ -139,7 +140,7 @@ def evaluate(
             if key not in labels:
                 labels[key] = f"{_PUBLISHED_NAMES.get(e.code, e.code)} (published)"
                 method_order.append(key)
-            img_size = _image_size(s.path)
+            img_size = image_size(s.path)
             rec = {
                 "method": key,
                 "ratio_key": _ratio_key((1.0, e.ratio)),

@@ -39,6 +39,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from .._annotations import IMAGE_SUFFIXES, image_size, load_boxes_file
 from .._io import write_text
 from ..mesh import Mesh, uses_inverse_deformation
 from ..solver import SolverConfig, solve_mesh
@@ -59,7 +60,6 @@ __all__ = [
     "solver_target",
 ]
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
 _MAX_SIDE = 640  # photos are kept in memory at most this large
 
 
@@ -69,19 +69,20 @@ def filter_boxes(
 ) -> np.ndarray:
     """Boxes clipped to the image, keeping those with area in ``[min_area, max_area]`` of the image.
 
+    The numpy face of :func:`objectir.detect.filter_boxes` (the one filtering rule), which runs on
+    the boxes once they are clipped to the image.
+
     Example:
         >>> filter_boxes(np.array([[0, 0, 5, 5], [0, 0, 90, 90], [-5, 0, 50, 50]]), (100, 100), max_area=0.5)
         array([[ 0.,  0., 50., 50.]])
     """
+    from ..detect import filter_boxes as filter_detections
+
     h, w = size
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4).copy()
     b[:, [0, 2]] = b[:, [0, 2]].clip(0, w)
     b[:, [1, 3]] = b[:, [1, 3]].clip(0, h)
-    area = (b[:, 2] - b[:, 0]).clip(min=0) * (b[:, 3] - b[:, 1]).clip(min=0) / (h * w)
-    keep = (area >= min_area) & (area > 0)
-    if max_area is not None:
-        keep &= area <= max_area
-    out: np.ndarray = b[keep]
+    out: np.ndarray = filter_detections(torch.from_numpy(b), (h, w), max_area, min_area).numpy()
     return out
 
 
@@ -160,13 +161,6 @@ def _load_image(path: Path) -> Tensor:
             )
         arr = np.asarray(im, dtype=np.uint8)
     return torch.from_numpy(arr.copy()).permute(2, 0, 1).contiguous()
-
-
-def _image_size(path: Path) -> tuple[int, int]:
-    from PIL import Image
-
-    with Image.open(path) as im:
-        return im.height, im.width
 
 
 class _PhotoCache:
@@ -294,20 +288,18 @@ class ImageFolderBoxes(BoxSource):
         if boxes == "random":
             return
         if Path(boxes).suffix == ".json":
-            from ..cli import load_boxes_file
-
             table = load_boxes_file(boxes)
             if not isinstance(table, dict):
                 raise ValueError(f"folder: {boxes} must map file names to boxes")
             self.boxes = [
                 np.asarray(table.get(p.name, []), dtype=np.float64).reshape(-1, 4) for p in self.files
             ]
-            self._sizes = [_image_size(p) for p in self.files]
+            self._sizes = [image_size(p) for p in self.files]
             return
         self.boxes = self._detect(
             boxes, Path(cache_dir) if cache_dir else Path.home() / ".cache" / "objectir" / "boxes"
         )
-        self._sizes = [_image_size(p) for p in self.files]
+        self._sizes = [image_size(p) for p in self.files]
 
     def _detect(self, detector: str, cache_dir: Path) -> list[np.ndarray]:
         """Boxes of every image from ``detector``, read from or written to the cache."""
