@@ -16,10 +16,6 @@ from objectir._checks import ShapeError
 from objectir._convert import ImageSpec, from_tensor, to_tensor
 
 RNG_SEED = 0
-DEVICES = [
-    "cpu",
-    pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")),
-]
 
 
 def _uint8(shape: tuple[int, ...]) -> np.ndarray:
@@ -180,7 +176,6 @@ class TestToTensorTorch:
         assert x.grad is not None
         torch.testing.assert_close(x.grad, torch.full_like(x, 0.5))
 
-    @pytest.mark.parametrize("device", DEVICES)
     def test_device_kept(self, device):
         """The tensor stays on the input's device, the spec records it, and results return to it."""
         x = torch.rand(3, 4, 4, device=device)

@@ -30,10 +30,6 @@ from objectir.warp import Warper, map_boxes, warp_image
 SEED = 0
 F64 = torch.float64
 HYPOTHESIS = settings(max_examples=25, deadline=None, derandomize=True)
-DEVICES = [
-    "cpu",
-    pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")),
-]
 
 
 def _gen(seed: int = SEED) -> torch.Generator:
@@ -731,6 +727,15 @@ class TestObjectIRLoss:
         expected = 2.0 * out["object"] + 0.5 * out["geometric"] + 0.25 * out["boundary"]
         torch.testing.assert_close(out["total"], expected)
 
+    def test_weighted_is_the_total(self):
+        """weighted() is the total's weighting (Eq. 1), reusable on terms computed elsewhere."""
+        img, m_in, m_out = self._setup()
+        loss = ObjectIRLoss(lambda_o=2.0, lambda_g=0.5, lambda_b=0.25)
+        out = loss(img, _padded_boxes(), _VALID, m_in, m_out)
+        assert torch.equal(loss.weighted(out["object"], out["geometric"], out["boundary"]), out["total"])
+        one = torch.tensor(1.0, dtype=F64)
+        assert float(loss.weighted(one, 2 * one, 4 * one)) == 2.0 + 1.0 + 1.0
+
     def test_matches_components(self):
         """Each term equals the function applied to the warped image and the mapped boxes."""
         img, m_in, m_out = self._setup()
@@ -789,7 +794,6 @@ class TestObjectIRLoss:
         for key in full:
             torch.testing.assert_close(full[key], torch.stack([p[key] for p in parts]).mean())
 
-    @pytest.mark.parametrize("device", DEVICES)
     def test_device_and_dtype_follow_inputs(self, device):
         """Every term stays on the inputs' device and dtype (float32), and backward works there."""
         img = torch.rand(2, 3, 16, 16, generator=_gen()).to(device)

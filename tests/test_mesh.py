@@ -14,10 +14,6 @@ from objectir._checks import ShapeError
 from objectir.mesh import Mesh, repair_folds, signed_quad_areas
 
 SEED = 0
-DEVICES = [
-    "cpu",
-    pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")),
-]
 
 
 def _quad_mesh(corners: list[list[float]], size: tuple[int, int] = (10, 10)) -> Mesh:
@@ -120,7 +116,6 @@ class TestRigid:
         """Without dtype the vertices use torch's default dtype."""
         assert Mesh.rigid(8, 8, grid=2).dtype == torch.get_default_dtype()
 
-    @pytest.mark.parametrize("device", DEVICES)
     def test_device(self, device):
         """device sets where the vertices live."""
         m = Mesh.rigid(8, 8, grid=2, device=device)
@@ -241,7 +236,6 @@ class TestTo:
         assert m64.size == m.size
         torch.testing.assert_close(m64.vertices, m.vertices.double())
 
-    @pytest.mark.parametrize("device", DEVICES)
     def test_device(self, device):
         """.to(device) moves the vertices."""
         assert Mesh.rigid(4, 4, grid=1).to(device).device.type == device

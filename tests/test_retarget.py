@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import warnings
 
 import numpy as np
 import pytest
@@ -325,6 +326,20 @@ class TestRetargeterModel:
         res = retarget(img, 1.5, boxes=boxes, retargeter=r, return_result=True)
         assert res.target_mesh.is_rigid() and not res.source_mesh.is_rigid()
         assert res.source_mesh.size == img.shape[:2]
+
+    def test_model_enlargement_wins_with_a_warning(self) -> None:
+        """A model's own enlargement overrides Retargeter(enlargement="forward") and says so,
+        on enlargements only."""
+        img, boxes = _scene()
+        model = _ShiftModel()
+        model.enlargement = "inverse"
+        r = Retargeter(model, detector=None, enlargement="forward")
+        with pytest.warns(UserWarning, match=r"enlargement='forward'\) does not apply to the network"):
+            res = retarget(img, 1.5, boxes=boxes, retargeter=r, return_result=True)
+        assert res.target_mesh.is_rigid() and not res.source_mesh.is_rigid()  # the inverse deformation
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            retarget(img, 0.5, boxes=boxes, retargeter=r)
 
 
 class TestImportance:

@@ -862,8 +862,11 @@ class ObjectIRLoss(nn.Module):
         l_o = object_loss(image, output, clean, boxes_out, valid_t, samples=self.samples)
         l_g = geometric_loss(mesh_in, mesh_out, beta_u, beta_v, scale=self.scale)
         l_b = boundary_loss(mesh_out)
-        total = self.lambda_o * l_o + self.lambda_g * l_g + self.lambda_b * l_b
-        return {"total": total, "object": l_o, "geometric": l_g, "boundary": l_b}
+        return {"total": self.weighted(l_o, l_g, l_b), "object": l_o, "geometric": l_g, "boundary": l_b}
+
+    def weighted(self, l_o: Tensor, l_g: Tensor, l_b: Tensor) -> Tensor:
+        """The weighted sum ``lambda_o l_o + lambda_g l_g + lambda_b l_b`` of the three losses (Eq. 1)."""
+        return self.lambda_o * l_o + self.lambda_g * l_g + self.lambda_b * l_b
 
     def extra_repr(self) -> str:
         return (

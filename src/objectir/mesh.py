@@ -320,14 +320,17 @@ def signed_quad_areas(quads: Tensor) -> Tensor:
 def repair_folds(mesh: Mesh, *, min_area: float = 0.05, max_iter: int = 50) -> tuple[Mesh, Tensor]:
     """Blend folded items towards the rigid mesh until no quad is folded.
 
-    Each folded item is replaced by ``rigid + t * motion`` with the largest ``t`` in
-    ``{1, 0.9, ..., 0}`` (bisected) for which all corner triangles keep at least
-    ``min_area`` times the rigid triangle's area. ``t = 0`` (the rigid mesh) is always valid.
+    Each folded item is replaced by ``rigid + t * motion``, where ``t`` in ``[0, 1]`` is found by
+    bisection (not a grid search): starting from ``[0, 1]``, the midpoint is kept as the lower end
+    when every corner triangle there has more than ``min_area`` times the rigid triangle's area,
+    else as the upper end, until the interval is narrower than ``1e-3`` or ``max_iter`` steps ran;
+    the lower end (always valid: ``t = 0`` is the rigid mesh) is used. Items that are not folded
+    keep ``t = 1``.
 
     Args:
         mesh: the mesh to repair.
         min_area: minimum corner-triangle area, as a fraction of the rigid one.
-        max_iter: bisection steps.
+        max_iter: most bisection steps.
 
     Returns:
         ``(repaired, t)``: the mesh and the ``(B,)`` blend factor kept per item (1 where

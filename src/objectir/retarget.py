@@ -328,7 +328,9 @@ class Retargeter(nn.Module):
         warper: the :class:`Warper` (default bilinear).
         solver: :class:`SolverConfig` for ``model=None``.
         work_area: pixel area of the working resolution (default 224 * 224).
-        enlargement: ``"inverse"`` (the paper's inverse deformation) or ``"forward"``.
+        enlargement: ``"inverse"`` (the paper's inverse deformation) or ``"forward"``. A network
+            with an ``enlargement`` attribute (every :class:`objectir.models.MeshNet`: always
+            ``"inverse"``) keeps its own; where they differ, an enlargement by the network warns.
         antialias: prefilter the input before a downscaling warp.
         solver_threads: torch intra-op threads for the work at working resolution: object
             detection, the network or the solver (tiny tensors, fastest and steadiest on one
@@ -463,6 +465,14 @@ class Retargeter(nn.Module):
         m_f = rigid_out.deform(motion.to(dt))
         enlargement = getattr(model, "enlargement", self.enlargement)
         inverse = uses_inverse_deformation((h, w), (h2, w2), enlargement)
+        if enlargement != self.enlargement and uses_inverse_deformation((h, w), (h2, w2)):
+            warnings.warn(
+                f"method={method!r}: Retargeter(enlargement={self.enlargement!r}) does not apply to the "
+                f"network, whose enlargement motion means {enlargement!r} (its enlargement attribute); "
+                f"the network's {enlargement!r} is used (the per-image solver uses {self.enlargement!r})",
+                UserWarning,
+                stacklevel=5,
+            )
         if inverse:
             src = m_f.scale_to(h, w).finalized()
             tgt = Mesh.rigid(h2, w2, self.grid, batch=b, device=dev, dtype=dt)

@@ -298,7 +298,6 @@ def invert_mesh(forward: Mesh, source_size: tuple[int, int], *, min_area: float 
     rigid_out = Mesh.rigid(*forward.size, forward.grid, batch=b, device=forward.device, dtype=forward.dtype)
     rigid_in = Mesh.rigid(*source_size, forward.grid, batch=b, device=forward.device, dtype=forward.dtype)
     pts = map_points(rigid_out.vertices.reshape(b, -1, 2), forward, rigid_in)
-    assert isinstance(pts, Tensor)
     return Mesh(pts.reshape(b, u + 1, v + 1, 2), source_size).finalized(min_area=min_area)
 
 
@@ -446,7 +445,6 @@ def _refine(
         total = total + cfg.lambda_b * boundary_loss(cur)
         if cfg.object_loss and cfg.lambda_o > 0 and boxes.shape[0] > 0:
             out = warp_image(img, rigid_in, cur)
-            assert isinstance(out, Tensor)
             boxes_out = map_boxes(boxes[None], rigid_in, cur)
             total = total + cfg.lambda_o * object_loss(img, out, boxes[None], boxes_out, valid)
         total = total + 10.0 * _barrier(cur, ref_area, cfg.min_area)

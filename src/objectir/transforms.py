@@ -315,9 +315,7 @@ class Retarget(nn.Module):
         if flat.shape[1] == 0:
             out = flat.new_zeros(1, 0, *size)
         else:
-            warped = warp_image(flat, src, tgt, mode="nearest", padding_mode="zeros")
-            assert isinstance(warped, Tensor)
-            out = warped
+            out = warp_image(flat, src, tgt, mode="nearest", padding_mode="zeros")
         out = out.reshape(*m.shape[:-2], *size)
         out = out.to(m.dtype) if m.is_floating_point() else out.round().to(m.dtype)
         return _rewrap(out.to(m.device), mask)
@@ -334,9 +332,7 @@ class Retarget(nn.Module):
         tgt: Mesh = res.target_mesh[i]
         xy = k[..., :2].reshape(1, -1, 2).to(device=src.device, dtype=src.dtype)
         if xy.shape[1] > 0:
-            moved = map_points(xy, src, tgt)
-            assert isinstance(moved, Tensor)
-            xy = moved
+            xy = map_points(xy, src, tgt)
         out = _float_like(xy.reshape(*k.shape[:-1], 2), k)
         if k.shape[-1] == 3:
             out = torch.cat([out, k[..., 2:].to(out)], -1)

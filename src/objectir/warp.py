@@ -14,6 +14,8 @@ Convention:
 
 from __future__ import annotations
 
+from typing import Literal, overload
+
 import torch
 import torch.nn.functional as F
 from kornia.geometry.transform import get_perspective_transform
@@ -316,6 +318,36 @@ def _assign_raster(mesh: Mesh) -> Tensor:
     return out.view(b, h, w)
 
 
+@overload
+def warp_image(
+    image: Tensor,
+    source: Mesh,
+    target: Mesh,
+    *,
+    mode: str = ...,
+    padding_mode: str = ...,
+    return_mask: Literal[False] = ...,
+) -> Tensor: ...
+@overload
+def warp_image(
+    image: Tensor,
+    source: Mesh,
+    target: Mesh,
+    *,
+    mode: str = ...,
+    padding_mode: str = ...,
+    return_mask: Literal[True],
+) -> tuple[Tensor, Tensor]: ...
+@overload
+def warp_image(
+    image: Tensor,
+    source: Mesh,
+    target: Mesh,
+    *,
+    mode: str = ...,
+    padding_mode: str = ...,
+    return_mask: bool,
+) -> Tensor | tuple[Tensor, Tensor]: ...
 def warp_image(
     image: Tensor,
     source: Mesh,
@@ -510,6 +542,18 @@ def _points_batch(points: Tensor, name: str) -> tuple[Tensor, bool]:
     return points, squeeze
 
 
+@overload
+def map_points(
+    points: Tensor, source: Mesh, target: Mesh, *, return_valid: Literal[False] = ...
+) -> Tensor: ...
+@overload
+def map_points(
+    points: Tensor, source: Mesh, target: Mesh, *, return_valid: Literal[True]
+) -> tuple[Tensor, Tensor]: ...
+@overload
+def map_points(
+    points: Tensor, source: Mesh, target: Mesh, *, return_valid: bool
+) -> Tensor | tuple[Tensor, Tensor]: ...
 def map_points(
     points: Tensor, source: Mesh, target: Mesh, *, return_valid: bool = False
 ) -> Tensor | tuple[Tensor, Tensor]:
@@ -627,9 +671,7 @@ def map_boxes(boxes: Tensor, source: Mesh, target: Mesh, *, samples: int = 32, c
     dt = torch.promote_types(bx.dtype, torch.float32)
     pts = _box_boundary(bx.to(dt), samples, source)  # (B, N, P, 2)
     p = pts.shape[2]
-    mapped_pts = map_points(pts.reshape(b, n * p, 2), source, target)
-    assert isinstance(mapped_pts, Tensor)
-    mapped = mapped_pts.reshape(-1, n, p, 2)
+    mapped = map_points(pts.reshape(b, n * p, 2), source, target).reshape(-1, n, p, 2)
     lo = mapped.amin(dim=2)
     hi = mapped.amax(dim=2)
     out = torch.cat([lo, hi], dim=-1)
@@ -662,6 +704,18 @@ class Warper(nn.Module):
         self.mode = mode
         self.padding_mode = padding_mode
 
+    @overload
+    def forward(
+        self, image: Tensor, source: Mesh, target: Mesh, return_mask: Literal[False] = ...
+    ) -> Tensor: ...
+    @overload
+    def forward(
+        self, image: Tensor, source: Mesh, target: Mesh, return_mask: Literal[True]
+    ) -> tuple[Tensor, Tensor]: ...
+    @overload
+    def forward(
+        self, image: Tensor, source: Mesh, target: Mesh, return_mask: bool
+    ) -> Tensor | tuple[Tensor, Tensor]: ...
     def forward(
         self, image: Tensor, source: Mesh, target: Mesh, return_mask: bool = False
     ) -> Tensor | tuple[Tensor, Tensor]:
@@ -671,9 +725,7 @@ class Warper(nn.Module):
 
     def map_points(self, points: Tensor, source: Mesh, target: Mesh) -> Tensor:
         """See :func:`map_points`."""
-        out = map_points(points, source, target)
-        assert isinstance(out, Tensor)
-        return out
+        return map_points(points, source, target)
 
     def map_boxes(self, boxes: Tensor, source: Mesh, target: Mesh, samples: int = 32) -> Tensor:
         """See :func:`map_boxes`."""

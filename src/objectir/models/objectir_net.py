@@ -118,6 +118,8 @@ class MeshNet(nn.Module):
             :func:`box_channels`) and ``"ratio"`` (the condition vector: input aspect and
             target height and width ratios).
         enlargement: how the motion of an enlargement is meant (only ``"inverse"``, the paper's).
+            :class:`objectir.Retargeter` uses it for the network path whatever its own
+            ``enlargement``; ``Retargeter(enlargement="forward")`` then warns on an enlargement.
     """
 
     arch = "mesh_net"

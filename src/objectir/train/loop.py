@@ -223,6 +223,9 @@ def train_step_losses(
 ) -> dict[str, Tensor]:
     """The losses of one batch: the paper's objective and the distillation term.
 
+    The paper's objective is weighted by ``loss_fn``'s ``lambda_o``, ``lambda_g`` and ``lambda_b``
+    (:func:`train` builds it from ``cfg``'s).
+
     Reduction: the rigid input mesh and ``M_f`` (the network's output mesh) as in the paper.
     Enlargement: ``M_f`` scaled to the input is the source mesh and the rigid output mesh the
     target (the paper's inverse deformation); object and geometric losses are taken on that
@@ -250,14 +253,19 @@ def train_step_losses(
             parts = loss_fn(
                 img, boxes, valid, src, Mesh.rigid(h2, w2, grid, device=img.device, dtype=img.dtype)
             )
+            # the boundary loss belongs to the deformed source mesh here, not the rigid target:
+            # the total loss_fn returned counted the target's, so it is re-weighted with this one
             parts["boundary"] = boundary_loss(src)
+            parts["total"] = loss_fn.weighted(parts["object"], parts["geometric"], parts["boundary"])
         else:
             parts = loss_fn(
                 img, boxes, valid, Mesh.rigid(h, w, grid, device=img.device, dtype=img.dtype), m_f
             )
         for k in ("object", "geometric", "boundary"):
             out[k] = parts[k]
-    paper = cfg.lambda_o * out["object"] + cfg.lambda_g * out["geometric"] + cfg.lambda_b * out["boundary"]
+        paper = parts["total"]
+    else:
+        paper = zero
     if cfg.distill > 0:
         u, v = grid
         pred = motion / motion.new_tensor([w2 / v, h2 / u])
