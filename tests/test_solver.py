@@ -9,7 +9,7 @@ import torch
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from objectir import Mesh, ShapeError, SolverConfig, map_boxes, solve_mesh
+from objectir import Mesh, ShapeError, SolverConfig, edge_weights, map_boxes, solve_mesh
 from objectir.solver import edge_coverage, invert_mesh, least_squares_mesh
 
 
@@ -37,6 +37,21 @@ class TestEdgeCoverage:
         imp = torch.ones(1, 1, 8, 8)
         cu, _ = edge_coverage(torch.zeros(0, 4), Mesh.rigid(8, 8, grid=(2, 2)), importance=imp)
         assert cu.shape[-1] == 1 and torch.allclose(cu, torch.ones_like(cu))
+
+    def test_is_edge_weights_per_object(self) -> None:
+        """Each object column (and the importance column) is exactly edge_weights' "fraction" beta
+        of that object (or map) alone, on a deformed mesh too."""
+        gen = torch.Generator().manual_seed(3)
+        mesh = Mesh.rigid(40, 60, grid=(4, 6), dtype=torch.float64)
+        mesh = mesh.deform(torch.randn(mesh.vertices.shape, generator=gen, dtype=torch.float64))
+        boxes = torch.tensor([[3.0, 4.0, 25.0, 30.0], [20.0, 10.5, 55.0, 39.0]], dtype=torch.float64)
+        imp = torch.rand(1, 1, 40, 60, generator=gen, dtype=torch.float64)
+        cu, cv = edge_coverage(boxes, mesh, samples=5, importance=imp)
+        for k in range(2):
+            bu, bv = edge_weights(boxes[None, k : k + 1], None, mesh, samples=5)
+            assert torch.equal(cu[..., k], bu[0]) and torch.equal(cv[..., k], bv[0])
+        bu, bv = edge_weights(None, None, mesh, samples=5, importance=imp)
+        assert torch.equal(cu[..., 2], bu[0]) and torch.equal(cv[..., 2], bv[0])
 
 
 class TestLeastSquaresMesh:

@@ -266,15 +266,22 @@ def _edge_points(mesh: Mesh, t: Tensor) -> tuple[Tensor, Tensor]:
     return pu, pv
 
 
-def _in_union(points: Tensor, boxes: Tensor, valid: Tensor) -> Tensor:
-    """Whether ``points (B, ..., 2)`` lie in the union of the closed valid ``boxes (B, N, 4)``."""
+def _in_boxes(points: Tensor, boxes: Tensor) -> Tensor:
+    """``(B, ..., N)``: whether ``points (B, ..., 2)`` lie in each closed box of ``boxes (B, N, 4)``."""
     b = points.shape[0]
     shape = points.shape[:-1]
     p = points.reshape(b, -1, 1, 2)
     x, y = p[..., 0], p[..., 1]
     x1, y1, x2, y2 = (boxes[:, None, :, k] for k in range(4))
-    inside = (x >= x1) & (x <= x2) & (y >= y1) & (y <= y2) & valid[:, None, :]
-    return inside.any(dim=-1).reshape(shape)
+    inside = (x >= x1) & (x <= x2) & (y >= y1) & (y <= y2)
+    return inside.reshape(*shape, boxes.shape[1])
+
+
+def _in_union(points: Tensor, boxes: Tensor, valid: Tensor) -> Tensor:
+    """Whether ``points (B, ..., 2)`` lie in the union of the closed valid ``boxes (B, N, 4)``."""
+    b = points.shape[0]
+    inside = _in_boxes(points, boxes).reshape(b, -1, boxes.shape[1]) & valid[:, None, :]
+    return inside.any(dim=-1).reshape(points.shape[:-1])
 
 
 def _sample_map(importance: Tensor, points: Tensor, size: tuple[int, int]) -> Tensor:

@@ -29,11 +29,10 @@ import math
 from dataclasses import dataclass
 
 import torch
-import torch.nn.functional as F
 from torch import Tensor
 
 from ._checks import check_choice, check_image
-from .losses import boundary_loss, object_loss
+from .losses import _edge_points, _in_boxes, _sample_map, boundary_loss, object_loss
 from .mesh import Mesh, _snap_boundary, signed_quad_areas, uses_inverse_deformation
 from .warp import map_boxes, warp_image
 
@@ -80,6 +79,9 @@ def edge_coverage(
 ) -> tuple[Tensor, Tensor]:
     """Per-object fraction of each edge of ``mesh`` (batch 1) inside each box.
 
+    Column ``k`` is :func:`objectir.edge_weights`' ``"fraction"`` beta of box ``k`` alone (the same
+    sample points and inside test), kept per object because stage 1 gives each object its own scale.
+
     Args:
         boxes: ``(N, 4)`` boxes in pixels of the mesh's image.
         mesh: batch-1 mesh (rigid or deformed).
@@ -96,23 +98,16 @@ def edge_coverage(
         >>> cu[..., 0].tolist()
         [[1.0, 0.0], [1.0, 0.0], [1.0, 0.0]]
     """
-    v = mesh.vertices[0].detach()
-    t = (torch.arange(samples, device=v.device, dtype=v.dtype) + 0.5) / samples
-    hu = v[:, :-1, None] + t[:, None] * (v[:, 1:, None] - v[:, :-1, None])  # (U+1, V, S, 2)
-    vv = v[:-1, :, None] + t[:, None] * (v[1:, :, None] - v[:-1, :, None])  # (U, V+1, S, 2)
+    # the sample points and the inside test are edge_weights' ("fraction" mode), per object
+    first = Mesh(mesh.vertices[:1].detach(), mesh.size)
+    t = (torch.arange(samples, device=first.device, dtype=first.dtype) + 0.5) / samples
+    hu, vv = _edge_points(first, t)  # (1, U+1, V, S, 2), (1, U, V+1, S, 2)
 
     def cover(p: Tensor) -> Tensor:
-        x, y = p[..., 0:1], p[..., 1:2]
-        bx = boxes.to(p)
-        inside = (x >= bx[:, 0]) & (x <= bx[:, 2]) & (y >= bx[:, 1]) & (y <= bx[:, 3])  # (..., S, N)
-        cols = [inside.to(p.dtype).mean(-2)]
+        cols = [_in_boxes(p, boxes.to(p)[None]).to(p.dtype).mean(-2)[0]]
         if importance is not None:
             h, w = importance.shape[-2:]
-            grid = torch.stack([p[..., 0] / w * 2 - 1, p[..., 1] / h * 2 - 1], -1).reshape(1, -1, 1, 2)
-            imp = F.grid_sample(
-                importance.to(p), grid, mode="bilinear", padding_mode="border", align_corners=False
-            ).reshape(p.shape[:-1])
-            cols.append(imp.mean(-1, keepdim=True))
+            cols.append(_sample_map(importance.to(p), p, (h, w))[0].mean(-1, keepdim=True))
         return torch.cat(cols, -1)
 
     return cover(hu), cover(vv)
