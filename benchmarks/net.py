@@ -49,8 +49,16 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from objectir import Retargeter, distortion_error, map_boxes, retarget, scale_retention, to_tensor  # noqa: E402
-from objectir.retarget import _as_boxes, target_size  # noqa: E402
+from objectir import (  # noqa: E402
+    Retargeter,
+    as_boxes,
+    distortion_error,
+    map_boxes,
+    retarget,
+    scale_retention,
+    to_tensor,
+)
+from objectir.retarget import target_size  # noqa: E402
 from objectir.warp import assign_pixels  # noqa: E402
 
 RATIOS = (0.5, 0.75, 1.25, 1.5, 1.75)
@@ -80,7 +88,7 @@ def quality(items: list[dict], retargeters: dict[str, Retargeter], ratios=RATIOS
                 t, _ = to_tensor(it["image"], name="image")
                 h, w = t.shape[-2:]
                 size = target_size((h, w), ratio)
-                bx = _as_boxes(it["boxes"], (h, w)).to(t.dtype)
+                bx = as_boxes(it["boxes"], (h, w)).to(t.dtype)
                 t0 = time.perf_counter()
                 with torch.no_grad():
                     src, tgt, _ = r.plan(t, size, [bx], method=m)

@@ -58,7 +58,9 @@ def main() -> None:
         F.interpolate(t, out_size, mode="bilinear", antialias=True, align_corners=False)
 
     def run() -> objectir.RetargetResult:
-        return objectir.retarget(img, args.ratio, boxes=boxes, retargeter=r, return_result=True, method="solver")
+        return objectir.retarget(
+            img, args.ratio, boxes=boxes, retargeter=r, return_result=True, method="solver"
+        )
 
     run()
     floor()

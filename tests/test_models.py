@@ -9,7 +9,6 @@ import pytest
 import torch
 from torch import nn
 
-import objectir
 from objectir import Mesh, Retargeter, retarget
 from objectir.models import (
     DEFAULT,
