@@ -102,7 +102,6 @@ def axis_importance(
     labels: list[str] | None = None,
     importance: Tensor | None = None,
     saliency: Tensor | None = None,
-    window: tuple[float, float] | None = None,
 ) -> np.ndarray:
     """Resistance to change of each input cell along ``axis`` (1: columns, 0: rows).
 
@@ -122,16 +121,14 @@ def axis_importance(
         importance: optional ``(1, 1, H, W)`` map in [0, 1] (weighted ``box_weight``).
         saliency: optional ``(1, 1, h, w)`` saliency map in [0, 1] of any size (weighted
             ``cfg.saliency``).
-        window: ``(start, end)`` of the cells along the axis (default the whole image).
 
     Returns:
         ``(cfg.cells,)`` float64 resistances.
     """
     h, w = image.shape[-2:]
-    n_len = w if axis == 1 else h
-    a, b = window if window is not None else (0.0, float(n_len))
     n = cfg.cells
-    edges = np.linspace(a, b, n + 1)
+    along = w if axis == 1 else h
+    edges = np.linspace(0.0, float(along), n + 1)
     energy = _energy(image)
     maps = [(cfg.structure, energy)]
     for weight, extra in ((cfg.box_weight, importance), (cfg.saliency, saliency)):
@@ -140,7 +137,6 @@ def axis_importance(
                 extra = F.interpolate(extra.to(torch.float32), (h, w), mode="bilinear", align_corners=False)
             maps.append((weight, extra[0, 0].to(torch.float32)))
     res = np.zeros(n, dtype=np.float64)
-    along = w if axis == 1 else h
     lo = np.minimum(np.floor(edges[:-1]).astype(np.int64), along - 1)
     hi = np.maximum(lo + 1, np.ceil(edges[1:]).astype(np.int64))
     span = int((hi - lo).max())
@@ -342,17 +338,15 @@ def solve_axis_mesh(
 
 def _box_average(image: Tensor, knots_src: Tensor, knots_dst: Tensor, dim: int) -> Tensor:
     """Average each pixel over its footprint ``1 / scale`` along ``dim`` (-1: x, -2: y)."""
+    from .warp import _axis_map
+
     n = image.shape[dim]
-    b = image.shape[0]
-    centre = torch.arange(n, device=image.device, dtype=torch.float64) + 0.5
-    ks, kd = knots_src.to(torch.float64), knots_dst.to(torch.float64)
-    j = (torch.searchsorted(ks.contiguous(), centre.expand(b, -1).contiguous(), right=True) - 1).clamp(
-        0, ks.shape[1] - 2
-    )
-    scale = (kd.gather(1, j + 1) - kd.gather(1, j)) / (ks.gather(1, j + 1) - ks.gather(1, j))
-    foot = (1.0 / scale.clamp(min=1e-6)).clamp(min=1.0)  # (B, n) input pixels per output pixel
+    edges = torch.arange(n + 1, device=image.device, dtype=torch.float64)[None]
+    out_edges = _axis_map(knots_src.to(torch.float64), knots_dst.to(torch.float64), edges)
+    foot = (1.0 / out_edges.diff(dim=1).clamp(min=1e-6)).clamp(min=1.0)  # input pixels per output pixel
     if bool((foot <= 1.0 + 1e-9).all()):
         return image
+    centre = edges[:, :-1] + 0.5
     lo = (centre - foot / 2).clamp(0, n)
     hi = (centre + foot / 2).clamp(0, n)
     x = image if dim == -1 else image.transpose(-1, -2)  # the filtered axis last: (B, C, rows, n)
