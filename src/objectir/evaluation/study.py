@@ -38,7 +38,7 @@ import shutil
 import sys
 import tempfile
 from collections import Counter, defaultdict
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -1012,9 +1012,21 @@ def _pair_arg(text: str) -> tuple[str, str]:
         raise argparse.ArgumentTypeError(str(err)) from None
 
 
-def _cmd_make(args: argparse.Namespace) -> int:
+def _run(fn: Callable[[], Any]) -> tuple[Any, int]:
+    """``fn()``, or its error as one line: exit 1 for a refused overwrite, 2 for bad input."""
     try:
-        out = make_study(
+        return fn(), 0
+    except FileExistsError as err:
+        print(f"objectir study: {err}", file=sys.stderr)
+        return None, 1
+    except (FileNotFoundError, ValueError) as err:
+        print(f"objectir study: {err}", file=sys.stderr)
+        return None, 2
+
+
+def _cmd_make(args: argparse.Namespace) -> int:
+    out, code = _run(
+        lambda: make_study(
             args.data,
             args.pair,
             args.ratios,
@@ -1026,12 +1038,9 @@ def _cmd_make(args: argparse.Namespace) -> int:
             height=args.height,
             progress=not args.quiet,
         )
-    except FileExistsError as err:
-        print(f"objectir study: {err}", file=sys.stderr)
-        return 1
-    except (FileNotFoundError, ValueError) as err:
-        print(f"objectir study: {err}", file=sys.stderr)
-        return 2
+    )
+    if code:
+        return code
     meta = json.loads((out / "key" / "study.json").read_text())
     for f in meta["failures"]:
         print(f"objectir study: left out {f['method']} on {f['image']} at {f['ratio']:g}x: {f['error']}")
@@ -1045,14 +1054,9 @@ def _cmd_make(args: argparse.Namespace) -> int:
 
 
 def _cmd_score(args: argparse.Namespace) -> int:
-    try:
-        scores = score_study(args.folder, force=args.force)
-    except FileExistsError as err:
-        print(f"objectir study: {err}", file=sys.stderr)
-        return 1
-    except (FileNotFoundError, ValueError) as err:
-        print(f"objectir study: {err}", file=sys.stderr)
-        return 2
+    scores, code = _run(lambda: score_study(args.folder, force=args.force))
+    if code:
+        return code
     if not args.quiet:
         print(_markdown(scores), end="")
     root = Path(args.folder)
