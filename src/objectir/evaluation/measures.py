@@ -162,13 +162,11 @@ def line_bending(
         n_across, n_along = (h, w) if axis == 0 else (w, h)
         across = (np.arange(lines) + 0.5) * n_across / lines
         along = 0.5 + np.arange(samples) * (n_along - 1) / (samples - 1)
-        for c in across:
-            pts = (
-                np.stack([along, np.full_like(along, c)], 1)
-                if axis == 0
-                else np.stack([np.full_like(along, c), along], 1)
-            )
-            q = fmap(pts)
+        fixed = np.repeat(across, samples)
+        moving = np.tile(along, lines)
+        pts = np.stack([moving, fixed] if axis == 0 else [fixed, moving], 1)
+        mapped = fmap(pts).reshape(lines, samples, 2)  # every line mapped in one call
+        for q in mapped:
             q = q[np.isfinite(q).all(1)]
             if q.shape[0] < 3:
                 continue
