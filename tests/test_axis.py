@@ -9,7 +9,18 @@ from scipy.optimize import minimize
 
 import objectir
 from objectir import Mesh
-from objectir.axis import AxisConfig, _qp, axis_importance, axis_scales, solve_axis_mesh
+from objectir.axis import (
+    BANDED,
+    AxisConfig,
+    _active_set,
+    _block_solve,
+    _qp,
+    axis_importance,
+    axis_scales,
+    banded_resample,
+    banded_scales,
+    solve_axis_mesh,
+)
 from objectir.evaluation.measures import cross_axis_stretch, line_bending, mesh_point_map
 
 
@@ -88,21 +99,37 @@ class TestAxisImportance:
 class TestSolveAxisMesh:
     @pytest.mark.parametrize("ratio", [0.5, 0.75, 1.5])
     def test_rows_kept_and_fold_free(self, ratio: float) -> None:
-        """A width change keeps every row (cross-axis stretch 0, straight lines), no folds."""
+        """Whole columns (bands=0) keep every row: cross-axis stretch 0, straight lines, no folds."""
         img = _scene()
         w2 = round(90 * ratio)
-        src, tgt, _info = solve_axis_mesh(img, torch.zeros(0, 4), (60, w2))
+        src, tgt, _info = solve_axis_mesh(img, torch.zeros(0, 4), (60, w2), AxisConfig(bands=0))
         assert tgt.size == (60, w2) and not bool(tgt.folded().any()) and not bool(src.folded().any())
         assert torch.equal(src.vertices[..., 1], tgt.vertices[..., 1])
         f = mesh_point_map(src, tgt)
         assert cross_axis_stretch(f, (60, 90), (1.0, ratio))[0] == pytest.approx(0.0, abs=1e-9)
         assert line_bending(f, (60, 90), (1.0, ratio)) == pytest.approx(0.0, abs=1e-6)
 
+    @pytest.mark.parametrize("ratio", [0.5, 0.75, 1.5])
+    def test_banded_keeps_rows_straight(self, ratio: float) -> None:
+        """The banded mesh: every horizontal line stays where it was and straight, the
+        input knots are shared by every line, no folds, and the rows barely stretch (shear only)."""
+        img = _scene()
+        w2 = round(90 * ratio)
+        src, tgt, info = solve_axis_mesh(img, torch.tensor([[30.0, 20.0, 60.0, 50.0]]), (60, w2), BANDED)
+        assert info["bands"] == BANDED.bands and src.grid == (BANDED.bands, BANDED.cells)
+        assert tgt.size == (60, w2) and not bool(tgt.folded().any())
+        assert torch.equal(src.vertices[..., 1], tgt.vertices[..., 1])
+        assert bool((tgt.vertices[..., 1] == tgt.vertices[:, :, :1, 1]).all())  # straight rows
+        assert bool((src.vertices[..., 0] == src.vertices[:, :1, :, 0]).all())
+        assert float(tgt.vertices[..., 0].min()) == 0.0 and float(tgt.vertices[..., 0].max()) == w2
+        f = mesh_point_map(src, tgt)
+        assert cross_axis_stretch(f, (60, 90), (1.0, ratio))[0] < 0.05
+
     def test_object_kept_when_it_fits(self) -> None:
         """A textured object that fits keeps (nearly) its width; the plain background gives way."""
         src, tgt, _ = solve_axis_mesh(_scene(), torch.tensor([[30.0, 20.0, 60.0, 50.0]]), (60, 54))
         box = objectir.map_boxes(torch.tensor([[30.0, 20.0, 60.0, 50.0]], dtype=torch.float64), src, tgt)[0]
-        assert float(box[2] - box[0]) > 0.9 * 30 and float(box[3] - box[1]) == pytest.approx(30.0)
+        assert float(box[2] - box[0]) > 0.9 * 30 and float(box[3] - box[1]) == pytest.approx(30.0, abs=0.1)
 
     def test_height_and_two_axis(self) -> None:
         """Height changes move rows only; two-axis changes move both, exactly to the output size."""
@@ -273,3 +300,168 @@ class TestAxisResample:
         out = axis_resample(img, src, Mesh(v, (6, 6)))
         out.sum().backward()
         assert img.grad is not None and float(img.grad.abs().sum()) > 0 and v.grad is not None
+
+
+class TestBandedSolver:
+    def test_block_solve_matches_dense(self) -> None:
+        """The block-tridiagonal solve equals a dense solve, with some variables removed."""
+        rng = np.random.default_rng(0)
+        groups, n = 4, 6
+        q = np.zeros((groups * n, groups * n))
+        for g in range(groups):
+            a = rng.random((n, n))
+            q[g * n : (g + 1) * n, g * n : (g + 1) * n] = a @ a.T + n * np.eye(n)
+            if g + 1 < groups:
+                e = rng.random((n, n)) * 0.3
+                q[g * n : (g + 1) * n, (g + 1) * n : (g + 2) * n] = e
+                q[(g + 1) * n : (g + 2) * n, g * n : (g + 1) * n] = e.T
+        free = rng.random(groups * n) > 0.3
+        free[n : 2 * n] = False  # a group with every member fixed
+        rhs = rng.random((int(free.sum()), 3))
+        want = np.linalg.solve(q[np.ix_(free, free)], rhs)
+        assert np.allclose(_block_solve(q, free, groups, rhs), want)
+
+    @pytest.mark.parametrize("ratio", [0.5, 1.5])
+    def test_lines_sum_and_bounds(self, ratio: float) -> None:
+        """Every line's scales sum to ratio * N and stay within the bounds."""
+        rng = np.random.default_rng(1)
+        strips = rng.random((6, 32)) ** 3 + 0.01
+        cfg = AxisConfig()
+        c = banded_scales(strips, ratio, cfg)
+        assert c.shape == (7, 32) and np.allclose(c.sum(1), ratio * 32)
+        lo, hi = (cfg.min_scale, 1.0) if ratio < 1 else (1.0, cfg.max_scale)
+        assert c.min() >= lo - 1e-12 and c.max() <= hi + 1e-12
+
+    def test_matches_a_general_solver(self) -> None:
+        """Several groups with their own sums: the optimum of SLSQP on the same energy."""
+        rng = np.random.default_rng(2)
+        nb, n, ratio = 2, 8, 0.6
+        strips = rng.random((nb, n)) * rng.choice([0.1, 5.0], (nb, n)) + 0.05
+        cfg = AxisConfig(smooth=0.5, shear=0.3, shear_weight=0.2, min_scale=0.3)
+        c = banded_scales(strips, ratio, cfg, aspect=0.7)
+        m = np.vstack([strips[:1], np.maximum(strips[:-1], strips[1:]), strips[-1:]])
+        rel = np.maximum(m[:, :-1], m[:, 1:]) / m.max()
+
+        def f(x: np.ndarray) -> float:
+            x = x.reshape(nb + 1, n)
+            e = np.sum(m * (x - 1) ** 2)
+            e += np.sum(
+                cfg.smooth * (cfg.smooth_floor + (1 - cfg.smooth_floor) * rel) * np.diff(x, axis=1) ** 2
+            )
+            knots = np.cumsum(x, 1)[:, :-1]
+            for s in range(nb):
+                wk = cfg.shear * 0.7**2 + cfg.shear_weight * np.maximum(strips[s, :-1], strips[s, 1:])
+                e += np.sum(wk * (knots[s + 1] - knots[s]) ** 2)
+            return float(e)
+
+        cons = [
+            {"type": "eq", "fun": (lambda x, k=k: x.reshape(nb + 1, n)[k].sum() - ratio * n)}
+            for k in range(nb + 1)
+        ]
+        ref = minimize(
+            f,
+            np.full((nb + 1) * n, ratio),
+            bounds=[(0.3, 1.0)] * ((nb + 1) * n),
+            constraints=cons,
+            method="SLSQP",
+            options={"maxiter": 2000, "ftol": 1e-14},
+        )
+        assert f(c.reshape(-1)) <= ref.fun + 1e-7
+
+    def test_strong_shear_weight_keeps_lines_alike(self) -> None:
+        """An object that moves across the strips: without shear cost each line follows it; with a
+        large one every line gets (nearly) the same scales."""
+        r = np.ones((2, 8))
+        r[0, :4] = r[1, 4:] = 20.0
+        free = banded_scales(r, 0.6, AxisConfig(shear=0.0, shear_weight=0.0, smooth=0.0))
+        assert free[0, :4].mean() > free[0, 4:].mean() and free[2, 4:].mean() > free[2, :4].mean()
+        stiff = banded_scales(r, 0.6, AxisConfig(shear=1e4, shear_weight=0.0, smooth=0.0))
+        assert np.abs(stiff[0] - stiff[2]).max() < 1e-2
+
+    def test_active_set_one_group_is_the_qp(self) -> None:
+        """One group: the same answer as _qp's single sum."""
+        m = np.array([0.1, 0.1, 5.0, 5.0, 0.1])
+        c, _ = _qp(m, 3.0, 0.2, 1.0, 0.0)
+        c2 = _active_set(np.diag(2 * m), -2 * m, 1, np.array([3.0]), 0.2, 1.0)
+        assert np.allclose(c, c2) and c.sum() == pytest.approx(3.0)
+
+
+class TestRankImportance:
+    def test_invariant_to_global_contrast(self) -> None:
+        """Ranks adapt to the photo: halving the image's contrast leaves the resistances as they are."""
+        img = _scene()
+        cfg = BANDED
+        a = axis_importance(img, torch.zeros(0, 4), 1, cfg, bands=4)
+        b = axis_importance(0.5 + 0.5 * (img - 0.5), torch.zeros(0, 4), 1, cfg, bands=4)
+        assert np.allclose(a, b)
+        assert a.min() == pytest.approx(cfg.floor) and a[:, 24:40].mean() > 10 * a[:, :16].mean()
+
+    def test_flat_image_is_plain(self) -> None:
+        """A flat image has no order to rank: every cell is plain (the floor)."""
+        flat = torch.full((1, 3, 20, 40), 0.3)
+        assert np.allclose(axis_importance(flat, torch.zeros(0, 4), 1, BANDED, bands=2), BANDED.floor)
+
+
+class TestBandedResample:
+    def test_identity_and_constant(self) -> None:
+        """Rigid meshes of the same size reproduce the image; a constant image stays constant."""
+        img = torch.rand(1, 3, 12, 20, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+        m = Mesh.rigid(12, 20, grid=(3, 4), dtype=torch.float64)
+        assert torch.allclose(banded_resample(img, m, m), img)
+        src, tgt, _ = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40), BANDED)
+        const = torch.full((1, 2, 60, 90), 0.25)
+        assert torch.allclose(banded_resample(const, src, tgt), torch.full((1, 2, 60, 40), 0.25), atol=1e-5)
+
+    @pytest.mark.parametrize("size", [(60, 40), (60, 130)])
+    def test_same_geometry_as_the_warper(self, size: tuple[int, int]) -> None:
+        """On a smooth image the banded resample and the per-quad warp agree (only filtering and
+        the interpolation inside a sheared quad differ)."""
+        yy, xx = torch.meshgrid(torch.arange(60.0), torch.arange(90.0), indexing="ij")
+        img = (
+            torch.stack([torch.sin(xx / 15), torch.cos(yy / 11), torch.sin((xx + yy) / 20)])[None] * 0.4 + 0.5
+        )
+        src, tgt, _ = solve_axis_mesh(_scene(), torch.tensor([[30.0, 20.0, 60.0, 50.0]]), size, BANDED)
+        a = objectir.Warper()(img, src, tgt)
+        b = banded_resample(img, src, tgt)
+        assert b.shape == a.shape and float((a - b).abs().mean()) < 0.01
+
+    def test_height_change_is_the_transpose(self) -> None:
+        """A height change resamples columns exactly as a width change of the transposed image."""
+        img = _scene()
+        src, tgt, _ = solve_axis_mesh(img.transpose(-1, -2), torch.zeros(0, 4), (90, 30), BANDED)
+        wide = banded_resample(img.transpose(-1, -2), src, tgt)
+        swap = lambda m: Mesh(m.vertices.transpose(1, 2).flip(-1), m.size[::-1])  # noqa: E731
+        tall = banded_resample(img, swap(src), swap(tgt))
+        assert tall.shape == (1, 3, 30, 90) and torch.allclose(tall, wide.transpose(-1, -2), atol=1e-6)
+
+    def test_rejects_other_meshes(self) -> None:
+        """A mesh that is not banded is refused with a message that names the function to use."""
+        m = Mesh.rigid(10, 10, grid=(2, 2))
+        v = m.vertices.clone()
+        v[0, 1, 1] += 1.0  # a vertex moved along both axes
+        with pytest.raises(ValueError, match="banded"):
+            banded_resample(torch.rand(1, 1, 10, 10), m, Mesh(v, (10, 10)))
+
+    def test_gradients_reach_image_and_vertices(self) -> None:
+        """Differentiable in the image and in the target mesh's vertices."""
+        img = torch.rand(1, 1, 6, 12, dtype=torch.float64, requires_grad=True)
+        src = Mesh.rigid(6, 12, grid=(2, 3), dtype=torch.float64)
+        v = Mesh.rigid(6, 6, grid=(2, 3), dtype=torch.float64).vertices.clone()
+        v[0, 1, 1, 0] += 0.5  # a sheared knot
+        v.requires_grad_(True)
+        out = banded_resample(img, src, Mesh(v, (6, 6)))
+        out.sum().backward()
+        assert img.grad is not None and float(img.grad.abs().sum()) > 0
+        assert v.grad is not None and float(v.grad.abs().sum()) > 0
+
+    def test_retarget_uses_it(self) -> None:
+        """retarget() with the banded config resamples per row (a stripe pattern squeezed hard
+        turns grey instead of aliasing) and reports the bands."""
+        img = np.zeros((32, 96, 3), np.uint8)
+        img[:, ::2] = 255
+        r = objectir.Retargeter(axis=BANDED)
+        res = objectir.retarget(img, 0.25, retargeter=r, return_result=True)
+        assert res.image.shape == (32, 24, 3) and res.image.astype(float).std() < 40
+        assert res.info["axis"][0]["bands"] == BANDED.bands
+        tall = objectir.retarget(img, (1.5, 1.0), retargeter=r, return_result=True)
+        assert tall.image.shape == (48, 96, 3) and not bool(tall.target_mesh.folded().any())

@@ -30,11 +30,14 @@ from torch import Tensor
 from .mesh import Mesh
 
 __all__ = [
+    "BANDED",
     "AxisConfig",
     "area_prefilter",
     "axis_importance",
     "axis_resample",
     "axis_scales",
+    "banded_resample",
+    "banded_scales",
     "solve_axis_mesh",
 ]
 
@@ -60,6 +63,23 @@ class AxisConfig:
         saliency: weight of the saliency map (:func:`objectir.detect.saliency_map`) of a cell.
         contrast: exponent on the resistances (relative to the largest) before the floor is
             added: above 1, plain cells give way before anything else does, as seams do.
+        bands: above 1, a one-axis change gives each of ``bands`` strips across the axis its
+            own cell scales (:func:`banded_scales`): a plain stretch of sky above an object can
+            give way where the object cannot. 0 or 1: whole columns (rows).
+        per_term: apply ``contrast`` to each map's statistic (in [0, 1]) before weighting it,
+            instead of to the sum relative to its maximum: textured cells keep their weight
+            whatever the saliency elsewhere.
+        rank: above 0, replace the map-based resistance of each cell by its rank among the
+            photo's cells (0 for the plainest, 1 for the busiest) to this power, times the sum
+            of the map weights; boxes and faces are added afterwards. Adapts to the photo's
+            contrast as seam carving's choice of the lowest-energy seams does.
+        smooth_floor: with ``bands``, the smoothness weight of a knot is
+            ``smooth * (smooth_floor + (1 - smooth_floor) * r)``, ``r`` the larger resistance
+            beside it over the largest: a change of scale in plain sky is not seen.
+        shear: weight of the offset of a knot between the two lines of a strip (``bands``).
+        shear_weight: extra shear weight per unit of the strip's resistance beside the knot.
+
+    :data:`BANDED` is the banded variant that was rated blind (``docs/benchmarks.md``).
     """
 
     cells: int = 64
@@ -75,6 +95,18 @@ class AxisConfig:
     crop_cost: float = 2.0
     saliency: float = 5.0
     contrast: float = 4.0
+    bands: int = 0
+    per_term: bool = False
+    rank: float = 0.0
+    smooth_floor: float = 0.02
+    shear: float = 0.1
+    shear_weight: float = 1.0
+
+
+BANDED = AxisConfig(bands=8, per_term=True, contrast=1.0, rank=3.0)
+"""The banded axis method (per-strip column scales, rank importance) as rated in the studies of
+``docs/benchmarks.md``: ``Retargeter(axis=BANDED)``. Not the default: it did not beat the default
+on held-out photos."""
 
 
 def _energy(image: Tensor) -> Tensor:
@@ -102,6 +134,7 @@ def axis_importance(
     labels: list[str] | None = None,
     importance: Tensor | None = None,
     saliency: Tensor | None = None,
+    bands: int = 0,
 ) -> np.ndarray:
     """Resistance to change of each input cell along ``axis`` (1: columns, 0: rows).
 
@@ -121,9 +154,13 @@ def axis_importance(
         importance: optional ``(1, 1, H, W)`` map in [0, 1] (weighted ``box_weight``).
         saliency: optional ``(1, 1, h, w)`` saliency map in [0, 1] of any size (weighted
             ``cfg.saliency``).
+        bands: above 1, the resistance of each cell within each of ``bands`` equal strips
+            across the axis (horizontal strips for columns): the strongest quarter is taken
+            within the strip, and a box counts by the fraction of the strip it covers.
 
     Returns:
-        ``(cfg.cells,)`` float64 resistances.
+        ``(cfg.cells,)`` float64 resistances, or ``(bands, cfg.cells)`` with ``bands > 1``
+        (sharpened with one common maximum).
     """
     h, w = image.shape[-2:]
     n = cfg.cells
@@ -136,7 +173,11 @@ def axis_importance(
             if tuple(extra.shape[-2:]) != (h, w):
                 extra = F.interpolate(extra.to(torch.float32), (h, w), mode="bilinear", align_corners=False)
             maps.append((weight, extra[0, 0].to(torch.float32)))
-    res = np.zeros(n, dtype=np.float64)
+    nb = max(1, bands)
+    across = h if axis == 1 else w
+    strips = np.linspace(0.0, float(across), nb + 1)
+    rows = np.round(strips).astype(np.int64)
+    res = np.zeros((nb, n), dtype=np.float64)
     lo = np.minimum(np.floor(edges[:-1]).astype(np.int64), along - 1)
     hi = np.maximum(lo + 1, np.ceil(edges[1:]).astype(np.int64))
     span = int((hi - lo).max())
@@ -145,63 +186,120 @@ def axis_importance(
     for weight, m in maps:
         prof = m if axis == 1 else m.T  # (across, along)
         band = prof[:, idx].amax(-1)  # (across, cells): the strongest pixel across each cell
-        k = max(1, band.shape[0] // 4)
-        top = band.topk(k, dim=0).values.mean(0)
-        res += weight * top.to(torch.float64).numpy()
+        for s in range(nb):
+            part = band[rows[s] : max(rows[s + 1], rows[s] + 1)]
+            k = max(1, part.shape[0] // 4)
+            top = part.topk(k, dim=0).values.mean(0).to(torch.float64).numpy()
+            res[s] += weight * (top**cfg.contrast if cfg.per_term else top)
+    if cfg.rank > 0 and res.size > 1 and float(res.max() - res.min()) > 1e-9:
+        # adapt to the photo: a cell's resistance from its rank among the photo's cells (the
+        # plainest 0, the busiest the sum of the map weights; equal cells share the lowest rank)
+        total = sum(wt for wt, _ in maps)
+        below = np.searchsorted(np.sort(res.reshape(-1)), res, "left")
+        res = total * (below / (res.size - 1)) ** cfg.rank
     bx = boxes.detach().to(torch.float64).cpu().numpy().reshape(-1, 4)
     for i, box in enumerate(bx):
         lo, hi = (box[0], box[2]) if axis == 1 else (box[1], box[3])
         cover = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None) / np.diff(edges)
+        if nb > 1:
+            a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
+            cover = (
+                cover[None]
+                * (
+                    np.clip(np.minimum(strips[1:], b) - np.maximum(strips[:-1], a), 0, None) / np.diff(strips)
+                )[:, None]
+            )
         face = labels is not None and i < len(labels) and labels[i] == "face"
         res += (cfg.face_weight if face else cfg.box_weight) * cover
-    if cfg.contrast != 1.0 and res.max() > 0:  # sharpen: plain cells give way first
+    if cfg.contrast != 1.0 and res.max() > 0 and not cfg.per_term:  # sharpen: plain cells give way first
         top = res.max()
         res = top * (res / top) ** cfg.contrast
-    return cfg.floor + res
+    res = cfg.floor + res
+    return res if bands > 1 else res[0]
+
+
+def _block_solve(q: np.ndarray, free: np.ndarray, groups: int, rhs: np.ndarray) -> np.ndarray:
+    """``q[free][:, free]^{-1} rhs`` for ``q`` block tridiagonal in ``groups`` equal groups.
+
+    Block LU (the Thomas algorithm on blocks): ``groups`` solves of one group's size instead of
+    one of the whole size. ``rhs`` is ``(free.sum(), k)``.
+    """
+    n = q.shape[0] // groups
+    idx = [np.flatnonzero(free[g * n : (g + 1) * n]) + g * n for g in range(groups)]
+    cut = np.cumsum([0] + [len(ix) for ix in idx])
+    ys = [rhs[cut[g] : cut[g + 1]].copy() for g in range(groups)]
+    cs: list[np.ndarray] = []
+    es: list[np.ndarray] = []
+    for g in range(groups):
+        c = q[np.ix_(idx[g], idx[g])]
+        if g > 0 and len(idx[g - 1]) and len(idx[g]):
+            e = es[g - 1]  # (prev, this) coupling
+            ce = np.linalg.solve(cs[g - 1], np.hstack([e, ys[g - 1]]))
+            c = c - e.T @ ce[:, : e.shape[1]]
+            ys[g] = ys[g] - e.T @ ce[:, e.shape[1] :]
+        cs.append(c)
+        es.append(q[np.ix_(idx[g], idx[g + 1])] if g + 1 < groups else np.zeros((len(idx[g]), 0)))
+    xs: list[np.ndarray] = [np.zeros((0, rhs.shape[1]))] * groups
+    for g in range(groups - 1, -1, -1):
+        if not len(idx[g]):
+            continue
+        y = ys[g] if g + 1 == groups or not len(idx[g + 1]) else ys[g] - es[g] @ xs[g + 1]
+        xs[g] = np.linalg.solve(cs[g], y)
+    return np.concatenate(xs, 0)
+
+
+def _active_set(q: np.ndarray, g: np.ndarray, groups: int, b: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    """``min 1/2 c'qc + g'c`` s.t. each of ``groups`` consecutive equal groups of ``c`` sums to
+    its ``b``, ``lo <= c <= hi``; ``q`` symmetric positive definite, block tridiagonal in the groups.
+
+    An active-set method (the problems are small and strictly convex): every violated bound is
+    fixed at once, then the bounds whose multipliers have the wrong sign are released, until
+    neither happens. Each step eliminates the sums through their Schur complement.
+    """
+    n = q.shape[0]
+    size = n // groups
+    member = np.repeat(np.arange(groups), size)
+    fixed = np.zeros(n, dtype=bool)
+    val = np.zeros(n)
+    c = np.zeros(n)
+    for _ in range(4 * n):
+        free = ~fixed
+        if not free.any():
+            break
+        gf = member[free]
+        live = np.bincount(gf, minlength=groups) > 0  # a group with every member fixed
+        ones = (gf[:, None] == np.flatnonzero(live)[None]).astype(np.float64)  # (nf, live)
+        r = -g[free] - q[np.ix_(free, fixed)] @ val[fixed]
+        rest = (b - np.bincount(member[fixed], weights=val[fixed], minlength=groups))[live]
+        yz = _block_solve(q, free, groups, np.hstack([r[:, None], ones]))
+        y, z = yz[:, 0], yz[:, 1:]
+        lam_live = np.linalg.solve(ones.T @ z, ones.T @ y - rest)
+        c = val.copy()
+        c[free] = y - z @ lam_live
+        lam = np.zeros(groups)
+        lam[live] = lam_live
+        low, high = free & (c < lo - 1e-12), free & (c > hi + 1e-12)
+        if low.any() or high.any():  # fix every violated bound at once
+            fixed |= low | high
+            val[low], val[high] = lo, hi
+            continue
+        mult = q @ c + g + lam[member]  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
+        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
+        if not bad.any():
+            break
+        fixed &= ~bad
+    return np.clip(c, lo, hi)
 
 
 def _qp(m: np.ndarray, total: float, lo: float, hi: float, smooth: float) -> tuple[np.ndarray, float]:
-    """``min sum m (c - 1)^2 + smooth sum (c[j+1] - c[j])^2`` s.t. ``sum c = total``, ``lo <= c <= hi``.
-
-    An active-set method on the KKT system (the problem is tiny and strictly convex).
-    """
+    """``min sum m (c - 1)^2 + smooth sum (c[j+1] - c[j])^2`` s.t. ``sum c = total``, ``lo <= c <= hi``."""
     n = m.shape[0]
     total = float(min(max(total, lo * n), hi * n))
     q = np.diag(2.0 * m)
     if n > 1 and smooth > 0:
         d = np.diff(np.eye(n), axis=0)
         q = q + 2.0 * smooth * d.T @ d
-    g = -2.0 * m  # linear term of (c - 1)^2
-    fixed = np.zeros(n, dtype=bool)
-    val = np.zeros(n)
-    c = np.full(n, total / n)
-    for _ in range(4 * n):
-        free = ~fixed
-        nf = int(free.sum())
-        if nf == 0:
-            break
-        kkt = np.zeros((nf + 1, nf + 1))
-        kkt[:nf, :nf] = q[np.ix_(free, free)]
-        kkt[:nf, nf] = 1.0
-        kkt[nf, :nf] = 1.0
-        rhs = np.concatenate([-g[free] - q[np.ix_(free, fixed)] @ val[fixed], [total - val[fixed].sum()]])
-        sol = np.linalg.solve(kkt, rhs)
-        c = val.copy()
-        c[free] = sol[:nf]
-        lam = sol[nf]
-        low, high = free & (c < lo - 1e-12), free & (c > hi + 1e-12)
-        if low.any() or high.any():  # fix every violated bound at once
-            fixed |= low | high
-            val[low], val[high] = lo, hi
-            continue
-        # release the bounds whose multipliers have the wrong sign
-        grad = q @ c + g
-        mult = grad + lam  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
-        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
-        if not bad.any():
-            break
-        fixed &= ~bad
-    c = np.clip(c, lo, hi)
+    c = _active_set(q, -2.0 * m, 1, np.array([total]), lo, hi)  # -2m: (c - 1)^2
     energy = float(np.sum(m * (c - 1) ** 2) + smooth * np.sum(np.diff(c) ** 2))
     return c, energy
 
@@ -255,6 +353,64 @@ def axis_scales(
             break
         best_c, best_e, (a, b) = c, e, o
     return best_c, (a, b), best_e
+
+
+def banded_scales(strips: np.ndarray, ratio: float, cfg: AxisConfig, aspect: float = 1.0) -> np.ndarray:
+    """Scales of each cell on each of the ``B + 1`` lines that bound ``B`` strips.
+
+    Each line across the axis (a horizontal line for a width change) gets its own cell scales,
+    summing to ``ratio`` times the cell count; inside a strip the map is interpolated between
+    its two lines, so the lines stay straight and only the grid lines along the axis bend.
+    ``min sum_l sum_j m_lj (c_lj - 1)^2 + smooth sum (c_l,j+1 - c_lj)^2 + shear sum k_lj d_lj^2``
+    where ``m`` is the larger resistance of the two strips beside a line, ``d_lj`` the offset
+    between the ``j``-th knot on line ``l`` and on line ``l + 1`` (in input cells), weighted
+    ``cfg.shear * aspect^2`` (a knot offset of one cell over the strip's height) plus
+    ``cfg.shear_weight`` times the strip's resistance beside the knot: objects are not sheared.
+
+    Args:
+        strips: ``(B, N)`` resistances per strip (:func:`axis_importance` with ``bands``).
+        ratio: output length / input length along the axis.
+        cfg: options.
+        aspect: a cell's length along the axis over a strip's length across it.
+
+    Returns:
+        ``(B + 1, N)`` scales.
+
+    Example:
+        >>> r = np.ones((2, 4)); r[0, :2] = r[1, 2:] = 10.0  # the object moves across the strips
+        >>> c = banded_scales(r, 0.75, AxisConfig(smooth=0.0, shear=0.0, shear_weight=0.0))
+        >>> bool(c[0, 0] > c[0, 3]) and bool(c[2, 3] > c[2, 0]), np.allclose(c.sum(1), 3.0)
+        (True, True)
+    """
+    nb, n = strips.shape
+    nl = nb + 1
+    m = np.empty((nl, n))
+    m[0], m[-1] = strips[0], strips[-1]
+    m[1:-1] = np.maximum(strips[:-1], strips[1:])
+    lo, hi = (min(cfg.min_scale, ratio), 1.0) if ratio < 1 else (1.0, max(cfg.max_scale, ratio))
+    total = float(min(max(ratio * n, lo * n), hi * n))
+    mm = m.reshape(-1)
+    q = np.diag(2.0 * mm)
+    if n > 1 and cfg.smooth > 0:
+        d = np.diff(np.eye(n), axis=0)
+        # a change of scale is visible where there is structure: weight it by the resistance
+        rel = np.maximum(m[:, :-1], m[:, 1:]) / m.max()
+        for ln in range(nl):
+            wk = cfg.smooth * (cfg.smooth_floor + (1 - cfg.smooth_floor) * rel[ln])
+            i = slice(ln * n, (ln + 1) * n)
+            q[i, i] += 2.0 * d.T @ (wk[:, None] * d)
+    if n > 1 and (cfg.shear > 0 or cfg.shear_weight > 0):
+        cum = np.tril(np.ones((n - 1, n)), 0)  # knot j + 1 = sum of cells 0..j
+        for s in range(nb):
+            wk = cfg.shear * aspect**2 + cfg.shear_weight * np.maximum(strips[s, :-1], strips[s, 1:])
+            blk = 2.0 * cum.T @ (wk[:, None] * cum)
+            i, j = slice(s * n, (s + 1) * n), slice((s + 1) * n, (s + 2) * n)
+            q[i, i] += blk
+            q[j, j] += blk
+            q[i, j] -= blk
+            q[j, i] -= blk
+    c = _active_set(q, -2.0 * mm, nl, np.full(nl, total), lo, hi)
+    return c.reshape(nl, n)
 
 
 def _lines(start: float, end: float, scales: np.ndarray, out_len: float, cells: int) -> tuple[Tensor, Tensor]:
@@ -313,6 +469,8 @@ def solve_axis_mesh(
     h2, w2 = out_size
     info: dict[str, object] = {}
     crop = [0.0, 0.0, 0.0, 0.0]
+    if cfg.bands > 1 and ((h == h2) != (w == w2)):
+        return _banded_mesh(image, boxes, out_size, cfg, labels, importance, saliency)
     axes = {}
     for axis, (n_in, n_out) in ((1, (w, w2)), (0, (h, h2))):
         if n_in == n_out:
@@ -334,6 +492,56 @@ def solve_axis_mesh(
     dt = image.dtype if image.dtype in (torch.float32, torch.float64) else torch.float32
     info["crop"] = crop
     return Mesh(src.to(dt), (h, w)), Mesh(dst.to(dt), (h2, w2)), info
+
+
+def _banded_mesh(
+    image: Tensor,
+    boxes: Tensor,
+    out_size: tuple[int, int],
+    cfg: AxisConfig,
+    labels: list[str] | None,
+    importance: Tensor | None,
+    saliency: Tensor | None,
+) -> tuple[Mesh, Mesh, dict[str, object]]:
+    """:func:`solve_axis_mesh` for a one-axis change with ``cfg.bands`` strips across it."""
+    h, w = image.shape[-2:]
+    h2, w2 = out_size
+    axis = 1 if w != w2 else 0
+    n_in, n_out, across = (w, w2, h) if axis == 1 else (h, h2, w)
+    kw = {"labels": labels, "importance": importance, "saliency": saliency}
+    # the crop is decided on whole columns (a margin is cut over the full height)
+    res = axis_importance(image, boxes, axis, cfg, **kw)
+    _, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg)
+    strips = axis_importance(image, boxes, axis, cfg, bands=cfg.bands, **kw)[:, ca : cfg.cells - cb]
+    kept = strips.shape[1]
+    cell = n_in / cfg.cells
+    start, end = ca * cell, n_in - cb * cell
+    scales = banded_scales(strips, n_out / n_in * cfg.cells / kept, cfg, aspect=cell / (across / cfg.bands))
+    # one set of input knots for every line (the widest mean output cells split, as in _lines)
+    src, _ = _lines(start, end, scales.mean(0), n_out, cfg.cells)
+    base = np.linspace(start, end, kept + 1)
+    dst = []
+    for sc in scales:
+        d = np.concatenate([[0.0], np.cumsum(sc)])
+        d = d * (n_out / d[-1])
+        d[0], d[-1] = 0.0, float(n_out)
+        dst.append(torch.as_tensor(np.interp(src.numpy(), base, d)))
+    knots_t = torch.stack(dst)  # (lines, cells + 1)
+    knots_s = src[None].expand_as(knots_t)
+    lines = torch.linspace(0, across, cfg.bands + 1, dtype=torch.float64)[:, None].expand_as(knots_t)
+    if axis == 1:  # vertices (rows = lines, cols = knots)
+        sv, tv = torch.stack([knots_s, lines], -1), torch.stack([knots_t, lines], -1)
+    else:  # vertices (rows = knots, cols = lines)
+        sv, tv = torch.stack([lines.T, knots_s.T], -1), torch.stack([lines.T, knots_t.T], -1)
+    crop = [0.0, 0.0, 0.0, 0.0]
+    crop[2 * (1 - axis)], crop[2 * (1 - axis) + 1] = start, n_in - end
+    info: dict[str, object] = {
+        "crop": crop,
+        f"scales_{'x' if axis == 1 else 'y'}": scales.tolist(),
+        "bands": cfg.bands,
+    }
+    dt = image.dtype if image.dtype in (torch.float32, torch.float64) else torch.float32
+    return Mesh(sv[None].to(dt), (h, w)), Mesh(tv[None].to(dt), (h2, w2)), info
 
 
 def _box_average(image: Tensor, knots_src: Tensor, knots_dst: Tensor, dim: int) -> Tensor:
@@ -386,15 +594,18 @@ def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
 
 def _read_cumsum(x: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
     """Mean of ``x`` (``(B, C, rows, n)``, piecewise constant along the last axis) over each
-    interval ``[lo, hi]`` (``(B, m)`` input pixels, ``hi > lo``): ``(B, C, rows, m)``."""
+    interval ``[lo, hi]`` (input pixels, ``hi > lo``): ``(B, m)`` for every row alike, or
+    ``(B, rows, m)`` per row. Returns ``(B, C, rows, m)``."""
     b, _, rows, n = x.shape
-    m = lo.shape[1]
+    m = lo.shape[-1]
+    if lo.dim() == 2:
+        lo, hi = lo[:, None].expand(b, rows, m), hi[:, None].expand(b, rows, m)
     csum = F.pad(x.cumsum(-1), (1, 0))  # (B, C, rows, n + 1), piecewise linear between knots
-    gx = torch.cat([lo, hi], 1).to(x.dtype) * (2.0 / n) - 1.0
+    gx = torch.cat([lo, hi], -1).to(x.dtype) * (2.0 / n) - 1.0
     gy = torch.linspace(-1.0, 1.0, rows, device=x.device, dtype=x.dtype) if rows > 1 else x.new_zeros(1)
-    grid = torch.stack([gx[:, None, :].expand(b, rows, 2 * m), gy[None, :, None].expand(b, rows, 2 * m)], -1)
+    grid = torch.stack([gx, gy[None, :, None].expand(b, rows, 2 * m)], -1)
     at = F.grid_sample(csum, grid, mode="bilinear", padding_mode="border", align_corners=True)
-    return (at[..., m:] - at[..., :m]) / (hi - lo).to(x.dtype)[:, None, None, :]
+    return (at[..., m:] - at[..., :m]) / (hi - lo).to(x.dtype)[:, None]
 
 
 def axis_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
@@ -445,4 +656,86 @@ def axis_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
         x = out if dim == -1 else out.transpose(-1, -2)
         res = _read_cumsum(x, lo, hi)
         out = res if dim == -1 else res.transpose(-1, -2)
+    return out.contiguous()
+
+
+def _is_banded(source: Mesh, target: Mesh) -> int:
+    """1 (0) when both meshes are banded for a width (height) change: every line across the axis
+    is straight and stays where it is, and the input knots are the same on every line; else -1."""
+    if source.grid != target.grid:
+        return -1
+    sv, tv = source.vertices.detach(), target.vertices.detach()
+    for axis, (kept_in, kept_out) in (
+        (1, (source.size[0], target.size[0])),
+        (0, (source.size[1], target.size[1])),
+    ):
+        if kept_in != kept_out:
+            continue
+        s, t = (sv, tv) if axis == 1 else (sv.transpose(1, 2).flip(-1), tv.transpose(1, 2).flip(-1))
+        if (
+            bool((s[..., 1] == s[:, :, :1, 1]).all())
+            and bool((t[..., 1] == s[..., 1]).all())
+            and bool((s[..., 0] == s[:, :1, :, 0]).all())
+        ):
+            return axis
+    return -1
+
+
+def banded_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
+    """The warp of a banded axis mesh (:func:`banded_scales`) with area filtering per row.
+
+    For a width change every horizontal grid line stays where it is; on each output row the
+    output knots are interpolated between the two lines around it, and each output pixel is the
+    mean of its input row over its footprint (at least one pixel wide: box filtering where the
+    row is squeezed, linear interpolation where it is stretched). A height change is the same on
+    columns. Differentiable in the image and in the vertices.
+
+    Args:
+        image: ``(B, C, H, W)`` input.
+        source: banded source mesh (the same input knots on every line; batch 1 or ``B``).
+        target: banded target mesh of the same grid, changing one axis only.
+
+    Returns:
+        ``(B, C, h', w')``.
+
+    Example:
+        >>> img = torch.zeros(1, 1, 2, 8); img[..., ::2] = 1.0
+        >>> out = banded_resample(img, Mesh.rigid(2, 8, grid=(1, 2)), Mesh.rigid(2, 4, grid=(1, 2)))
+        >>> out.shape, out.flatten().tolist()[:4]
+        (torch.Size([1, 1, 2, 4]), [0.5, 0.5, 0.5, 0.5])
+    """
+    from .warp import _axis_map
+
+    axis = _is_banded(source, target)
+    if axis < 0:
+        raise ValueError(
+            "banded_resample needs banded meshes that change one axis (objectir.axis.banded_scales)"
+        )
+    b = image.shape[0]
+    sv = source.vertices.expand(b, -1, -1, -1) if source.batch_size == 1 else source.vertices
+    tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
+    x = image
+    if axis == 0:  # columns become rows
+        x, sv, tv = x.transpose(-1, -2), sv.transpose(1, 2).flip(-1), tv.transpose(1, 2).flip(-1)
+    rows, n_in = x.shape[-2:]
+    n_out = target.size[1] if axis == 1 else target.size[0]
+    dt = x.dtype
+    lines = sv[0, :, 0, 1].to(dt)  # (L,) the y of each line
+    yc = torch.arange(rows, device=x.device, dtype=dt) + 0.5
+    li = (torch.searchsorted(lines.detach().contiguous(), yc, right=True) - 1).clamp(0, lines.shape[0] - 2)
+    t = ((yc - lines[li]) / (lines[li + 1] - lines[li]))[:, None]
+    edges = torch.arange(n_out + 1, device=x.device, dtype=dt)[None]
+    outs = []
+    for i in range(b):
+        kt = tv[i, li, :, 0].to(dt) * (1 - t) + tv[i, li + 1, :, 0].to(dt) * t  # (rows, K + 1)
+        ks = sv[i, li, :, 0].to(dt)
+        e = _axis_map(kt, ks, edges)  # (rows, n_out + 1) input position of each output edge
+        centre = 0.5 * (e[:, 1:] + e[:, :-1])
+        foot = (e[:, 1:] - e[:, :-1]).clamp(min=1.0)
+        lo = (centre - foot / 2).clamp(0, n_in)
+        hi = torch.maximum((centre + foot / 2).clamp(0, n_in), lo + 1e-6)
+        outs.append(_read_cumsum(x[i : i + 1], lo[None], hi[None])[0])
+    out = torch.stack(outs)
+    if axis == 0:
+        out = out.transpose(-1, -2)
     return out.contiguous()

@@ -33,7 +33,7 @@ from torch import Tensor, nn
 
 from ._checks import ShapeError, as_boxes, check_choice, check_grid, check_image, check_size
 from ._convert import from_tensor, to_tensor
-from .axis import AxisConfig, area_prefilter, axis_resample, solve_axis_mesh
+from .axis import AxisConfig, area_prefilter, axis_resample, banded_resample, solve_axis_mesh
 from .mesh import Mesh, uses_inverse_deformation
 from .methods import Method, PlanJob, get_method, method_names, register_method, resolve_method
 from .solver import SolverConfig, invert_mesh, solve_mesh
@@ -673,14 +673,19 @@ class Retargeter(nn.Module):
             t2 = time.perf_counter()
         with _torch_threads(self.warp_threads):
             axis_warp = info.get("method") == "axis" and self.antialias
+            banded = axis_warp and any(a.get("bands") for a in info.get("axis", []))
             reduces = size[0] < image.shape[-2] or size[1] < image.shape[-1]
-            if axis_warp and reduces and type(self.warper) is Warper and self.warper.mode == "bilinear":
+            default_warper = type(self.warper) is Warper and self.warper.mode == "bilinear"
+            if banded and default_warper:
+                # area resampling per row (column) of a banded mesh: each line its own knots
+                out = banded_resample(image, src, tgt)
+            elif axis_warp and reduces and default_warper:
                 # area resampling per column/row: the same geometry, filtered per footprint
                 out = axis_resample(image, src, tgt)
             else:
                 if not self.antialias:
                     warp_in = image
-                elif axis_warp:  # per-column footprints (objectir.axis.area_prefilter)
+                elif axis_warp and not banded:  # per-column footprints (objectir.axis.area_prefilter)
                     warp_in = area_prefilter(image, src, tgt)
                 else:
                     warp_in = _antialias(image, (image.shape[-2], image.shape[-1]), size)
