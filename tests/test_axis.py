@@ -465,3 +465,61 @@ class TestBandedResample:
         assert res.info["axis"][0]["bands"] == BANDED.bands
         tall = objectir.retarget(img, (1.5, 1.0), retargeter=r, return_result=True)
         assert tall.image.shape == (48, 96, 3) and not bool(tall.target_mesh.folded().any())
+
+
+class TestSeamLikeResampling:
+    def _stretch(self, factor: float) -> tuple[Mesh, Mesh]:
+        src = Mesh.rigid(40, 30, grid=(4, 3), dtype=torch.float64)
+        return src, Mesh.rigid(40, round(30 * factor), grid=(4, 3), dtype=torch.float64)
+
+    def test_stretch_by_two_duplicates_whole_pixels(self) -> None:
+        """At a stretch of 2 every output pixel of a fine texture is (within a tenth of the texture's
+        amplitude: a faint edge is blended a little) one input pixel of its row, each input pixel
+        appears, and the duplicated places change from row to row (no vertical streak)."""
+        g = torch.Generator().manual_seed(0)
+        img = 0.5 + 0.1 * torch.rand(1, 1, 40, 30, generator=g, dtype=torch.float64)  # fine texture
+        src, tgt = self._stretch(2.0)
+        out = banded_resample(img, src, tgt, texture=True)[0, 0]
+        for r in range(40):
+            d = (out[r][:, None] - img[0, 0, r][None]).abs()
+            assert float(d.min(1).values.max()) < 0.01  # a copy of some input pixel
+            assert int((d < 0.01).any(0).sum()) >= 28  # (nearly) every input pixel is kept
+        picks = (out[:, :, None] - img[0, 0][:, None, :]).abs().argmin(-1)  # (rows, out): input column
+        dup = picks[:, 1:] == picks[:, :-1]
+        assert not bool((dup == dup[:1]).all())
+
+    def test_long_edges_are_interpolated(self) -> None:
+        """A long vertical edge (a post) is not jagged: every row of the output is the same."""
+        img = torch.zeros(1, 1, 40, 30, dtype=torch.float64)
+        img[..., 12:15] = 0.8
+        src, tgt = self._stretch(2.0)
+        out = banded_resample(img, src, tgt, texture=True)[0, 0]
+        assert torch.allclose(out, out[:1].expand_as(out))
+        assert torch.allclose(out, banded_resample(img, src, tgt)[0, 0])
+
+    def test_no_stretch_no_change_and_default_off(self) -> None:
+        """Without a stretch the option changes nothing; without the option nothing is snapped."""
+        g = torch.Generator().manual_seed(1)
+        img = 0.5 + 0.1 * torch.rand(1, 2, 40, 30, generator=g, dtype=torch.float64)
+        src, same = self._stretch(1.0)
+        assert torch.allclose(banded_resample(img, src, same, texture=True), img)
+        _, tgt = self._stretch(1.5)
+        plain = banded_resample(img, src, tgt)
+        assert not torch.allclose(plain, banded_resample(img, src, tgt, texture=True))
+        ramp = torch.arange(30.0, dtype=torch.float64).view(1, 1, 1, 30).expand(1, 1, 40, 30)
+        lin = banded_resample(ramp, src, tgt)[0, 0, 0, 2:-2]
+        assert not torch.allclose(lin, lin.round())  # interpolated, not whole pixels
+
+    def test_retarget_option_finite_and_deterministic(self) -> None:
+        """AxisConfig(texture=True) with bands: finite, deterministic, the 0.5x output unchanged (no cell is
+        stretched when reducing)."""
+        import dataclasses
+
+        img = (np.random.default_rng(3).random((48, 64, 3)) * 255).astype(np.uint8)
+        tex = objectir.Retargeter(axis=dataclasses.replace(BANDED, texture=True))
+        a = objectir.retarget(img, 1.5, retargeter=tex)
+        assert a.shape == (48, 96, 3) and np.array_equal(a, objectir.retarget(img, 1.5, retargeter=tex))
+        plain = objectir.Retargeter(axis=BANDED)
+        assert np.array_equal(
+            objectir.retarget(img, 0.5, retargeter=tex), objectir.retarget(img, 0.5, retargeter=plain)
+        )

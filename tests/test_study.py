@@ -381,3 +381,50 @@ class TestCli:
         assert main(["study", "score", out, "--force"]) == 2
         assert "line 1: malformed JSON" in capsys.readouterr().err
         assert main(["study", "score", str(tmp_path)]) == 2
+
+
+class TestAxisVariant:
+    def test_axis_option_changes_the_objectir_side_and_is_recorded(self, data: Path, tmp_path: Path) -> None:
+        """``axis=`` rates a variant of the default: its outputs are those of a Retargeter with
+        that config, and study.json records the config; without it, the default."""
+        import dataclasses
+
+        import objectir
+        from objectir.axis import BANDED
+
+        cfg = dataclasses.replace(BANDED, rank=6.0)
+        study = make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "v", height=H, axis=cfg)
+        meta = json.loads((study / "key" / "study.json").read_text())
+        assert meta["axis"] == dataclasses.asdict(cfg)
+        img = np.asarray(Image.open(data / "images" / "b.png").convert("RGB"))
+        want = objectir.retarget(img, 0.5, retargeter=objectir.Retargeter(axis=cfg))
+        got = np.asarray(Image.open(study / "key" / "outputs" / "b_0.5x_objectir.png"))
+        assert np.array_equal(got, want)
+        plain = make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "d", height=H)
+        assert json.loads((plain / "key" / "study.json").read_text())["axis"] is None
+        assert np.array_equal(
+            np.asarray(Image.open(plain / "key" / "outputs" / "b_0.5x_objectir.png")),
+            objectir.retarget(img, 0.5),
+        )
+        with pytest.raises(ValueError, match="AxisConfig"):
+            make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "x", height=H, axis={"bands": 8})
+
+    def test_cli_axis_option(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """``--axis banded,rank=6,crop=0`` parses into BANDED with two changes; bad options exit 2
+        with a message naming the option."""
+        from objectir.axis import BANDED
+
+        out = str(tmp_path / "s")
+        args = ["study", "make", str(data), "--pair", "objectir:scale", "--raters", "1", "--height", str(H)]
+        assert main([*args, "--out", out, "--axis", "banded,rank=6,crop=0", "-q"]) == 0
+        meta = json.loads((Path(out) / "key" / "study.json").read_text())
+        assert (
+            meta["axis"]["bands"] == BANDED.bands
+            and meta["axis"]["rank"] == 6.0
+            and meta["axis"]["crop"] == 0.0
+        )
+        capsys.readouterr()
+        for bad in ("bands=eight", "colour=3", "per_term=maybe", "rank"):
+            with pytest.raises(SystemExit) as exc:
+                main([*args, "--out", str(tmp_path / "bad"), "--axis", bad, "-q"])
+            assert exc.value.code == 2 and "--axis" in capsys.readouterr().err

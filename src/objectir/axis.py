@@ -66,6 +66,7 @@ class AxisConfig:
         bands: above 1, a one-axis change gives each of ``bands`` strips across the axis its
             own cell scales (:func:`banded_scales`): a plain stretch of sky above an object can
             give way where the object cannot. 0 or 1: whole columns (rows).
+        texture: with ``bands``, resample stretched cells seam-like (:func:`banded_resample`).
         per_term: apply ``contrast`` to each map's statistic (in [0, 1]) before weighting it,
             instead of to the sum relative to its maximum: textured cells keep their weight
             whatever the saliency elsewhere.
@@ -96,6 +97,7 @@ class AxisConfig:
     saliency: float = 5.0
     contrast: float = 4.0
     bands: int = 0
+    texture: bool = False
     per_term: bool = False
     rank: float = 0.0
     smooth_floor: float = 0.02
@@ -681,7 +683,46 @@ def _is_banded(source: Mesh, target: Mesh) -> int:
     return -1
 
 
-def banded_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
+def _edge_coherence(x: Tensor, span: int = 9) -> Tensor:
+    """``(B, rows, n)``: how much of a long vertical edge borders each pixel: the horizontal
+    luminance step to each neighbour, averaged over ``span`` rows with its sign (texture averages
+    out, a post or a wall's edge stays), the larger of the two sides, in units of intensity."""
+    gray = x.mean(1) if x.shape[1] != 3 else 0.299 * x[:, 0] + 0.587 * x[:, 1] + 0.114 * x[:, 2]
+    b, rows, n = gray.shape
+    step = (gray[..., 1:] - gray[..., :-1]).transpose(1, 2).reshape(-1, 1, rows)  # (B (n-1), 1, rows)
+    avg = F.avg_pool1d(step, span, 1, span // 2, count_include_pad=False).reshape(b, n - 1, rows)
+    a = avg.transpose(1, 2).abs()  # (B, rows, n - 1): the edge between pixels p and p + 1
+    return torch.maximum(F.pad(a, (1, 0)), F.pad(a, (0, 1)))
+
+
+def _seam_like(centre: Tensor, foot: Tensor, yc: Tensor, coherence: Tensor | None = None) -> Tensor:
+    """Where the warp stretches, move each sample to a pixel centre of a lattice whose phase drifts
+    smoothly from row to row: stretched texture duplicates whole input pixels along wavy paths
+    (as seam insertion does) instead of being interpolated into horizontal smears.
+
+    ``centre``: ``(rows, m)`` input positions of the output pixels, ``foot``: their footprints
+    (input pixels per output pixel), ``yc``: ``(rows,)`` row centres. The phase is a fixed sum of
+    four sines (deterministic), changing by at most half a pixel from one row to the next; a
+    sample moves fully at a stretch of 2 or more, not at all at 1.
+    """
+    phase = torch.zeros_like(yc)
+    for wavelength, offset in ((23.0, 0.3), (37.0, 1.9), (61.0, 4.1), (97.0, 2.6)):
+        phase = phase + wavelength / (16 * math.pi) * torch.sin(yc * (2 * math.pi / wavelength) + offset)
+    phase = (phase - torch.floor(phase))[:, None]  # in [0, 1)
+    snapped = torch.floor(centre - 0.5 + phase) + 0.5
+    w = ((1.0 - foot) / 0.5).clamp(0.0, 1.0)
+    if coherence is not None:  # long straight edges are interpolated: duplicated pixels would jag them
+        n = coherence.shape[-1]
+        j = (centre.detach() - 0.5).floor().long().clamp(0, n - 2)
+        edge = coherence.gather(-1, j).maximum(coherence.gather(-1, j + 1))
+        w = w * (1.0 - edge / _EDGE).clamp(0.0, 1.0)
+    return centre + w * (snapped - centre).detach()
+
+
+_EDGE = 0.06  # a coherent intensity step above which stretched pixels are interpolated
+
+
+def banded_resample(image: Tensor, source: Mesh, target: Mesh, *, texture: bool = False) -> Tensor:
     """The warp of a banded axis mesh (:func:`banded_scales`) with area filtering per row.
 
     For a width change every horizontal grid line stays where it is; on each output row the
@@ -694,6 +735,9 @@ def banded_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
         image: ``(B, C, H, W)`` input.
         source: banded source mesh (the same input knots on every line; batch 1 or ``B``).
         target: banded target mesh of the same grid, changing one axis only.
+        texture: where the warp stretches, sample whole input pixels along wavy, seam-like
+            paths instead of interpolating (stretched texture stays sharp instead of smearing;
+            a sample moves by less than a pixel). Not differentiable in that displacement.
 
     Returns:
         ``(B, C, h', w')``.
@@ -731,6 +775,9 @@ def banded_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
         ks = sv[i, li, :, 0].to(dt)
         e = _axis_map(kt, ks, edges)  # (rows, n_out + 1) input position of each output edge
         centre = 0.5 * (e[:, 1:] + e[:, :-1])
+        if texture:
+            coh = _edge_coherence(x[i : i + 1].detach())[0]
+            centre = _seam_like(centre, e[:, 1:] - e[:, :-1], yc, coh).clamp(0.5, n_in - 0.5)
         foot = (e[:, 1:] - e[:, :-1]).clamp(min=1.0)
         lo = (centre - foot / 2).clamp(0, n_in)
         hi = torch.maximum((centre + foot / 2).clamp(0, n_in), lo + 1e-6)

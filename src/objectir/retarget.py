@@ -678,7 +678,7 @@ class Retargeter(nn.Module):
             default_warper = type(self.warper) is Warper and self.warper.mode == "bilinear"
             if banded and default_warper:
                 # area resampling per row (column) of a banded mesh: each line its own knots
-                out = banded_resample(image, src, tgt)
+                out = banded_resample(image, src, tgt, texture=self.axis.texture)
             elif axis_warp and reduces and default_warper:
                 # area resampling per column/row: the same geometry, filtered per footprint
                 out = axis_resample(image, src, tgt)

@@ -29,6 +29,7 @@ Convention:
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import datetime
 import json
 import math
@@ -235,6 +236,7 @@ def make_study(
     force: bool = False,
     height: int = 360,
     progress: bool = False,
+    axis: Any = None,
 ) -> Path:
     """Write a blind pairwise study: one folder of sheets per rater and a separate key.
 
@@ -265,6 +267,10 @@ def make_study(
         force: replace an existing study at ``out``.
         height: display height of the results in pixels.
         progress: show progress bars.
+        axis: options of the axis method for the ``"objectir"`` side: an
+            :class:`~objectir.axis.AxisConfig` (``retarget(image, ratio,
+            retargeter=Retargeter(axis=axis))``), to rate a variant of the default; recorded in
+            the key's ``study.json``. ``None``: the default.
 
     Returns:
         ``out`` as a :class:`~pathlib.Path`.
@@ -294,6 +300,10 @@ def make_study(
     if not root.exists():
         raise FileNotFoundError(f"data {root} does not exist")
     ratio_list, pair_list = _check_study_args(pairs, ratios, raters, seed, height, limit)
+    from ..axis import AxisConfig
+
+    if axis is not None and not isinstance(axis, AxisConfig):
+        raise ValueError(f"axis must be an objectir.axis.AxisConfig or None, got {type(axis).__name__}")
     published = _published_entries(root)
     _check_sides(dict.fromkeys(s for p in pair_list for s in p), {str(e["method"]) for e in published}, root)
     out = Path(out)
@@ -314,7 +324,7 @@ def make_study(
     try:
         (tmp / "key" / "outputs").mkdir(parents=True)
         inputs, outputs, failures = _compute_outputs(
-            comparisons, {s.name: s for s in samples}, root, pub_index, progress
+            comparisons, {s.name: s for s in samples}, root, pub_index, progress, axis
         )
         for (method, image, ratio), res in outputs.items():
             _save_png(res, tmp / "key" / "outputs" / out_name(method, image, ratio))
@@ -380,6 +390,7 @@ def make_study(
             "skipped": skipped,
             "instruction": INSTRUCTION,
             "objectir": __version__,
+            "axis": None if axis is None else dataclasses.asdict(axis),
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
         write_text(tmp / "key" / "study.json", json.dumps(meta, indent=2) + "\n")
@@ -482,12 +493,15 @@ def _compute_outputs(
     root: Path,
     pub_index: dict[tuple[str, str, float], dict[str, Any]],
     progress: bool,
+    axis: Any = None,
 ) -> tuple[dict[str, np.ndarray], dict[tuple[str, str, float], np.ndarray], list[dict[str, Any]]]:
     """Each (method, image, ratio) output once: the inputs, the outputs, and the failures."""
     from PIL import Image
     from tqdm import tqdm
 
-    from ..retarget import retarget
+    from ..retarget import Retargeter, retarget
+
+    own = None if axis is None else Retargeter(axis=axis)
     from .methods import run_method
 
     inputs: dict[str, np.ndarray] = {}
@@ -500,7 +514,7 @@ def _compute_outputs(
         img = inputs[image]
         try:
             if method == _ALIAS:
-                res = np.asarray(retarget(img, ratio))
+                res = np.asarray(retarget(img, ratio, retargeter=own))
             elif method.startswith(_PUBLISHED):
                 e = pub_index[(method[len(_PUBLISHED) :], image, _ratio_id(ratio))]
                 path = (root if root.is_dir() else root.parent) / e["file"]
@@ -1024,6 +1038,36 @@ def _run(fn: Callable[[], Any]) -> tuple[Any, int]:
         return None, 2
 
 
+def _axis_arg(text: str) -> Any:
+    """``--axis``: ``banded`` and/or ``KEY=VALUE`` pairs of :class:`~objectir.axis.AxisConfig`."""
+    from ..axis import BANDED, AxisConfig
+
+    fields = {f.name: f.type for f in dataclasses.fields(AxisConfig)}
+    cfg, changes = AxisConfig(), {}
+    for part in (p.strip() for p in text.split(",") if p.strip()):
+        if part == "banded":
+            cfg = BANDED
+            continue
+        key, sep, value = part.partition("=")
+        if not sep or key not in fields:
+            raise argparse.ArgumentTypeError(
+                f"{part!r}: expected 'banded' or KEY=VALUE with KEY one of {', '.join(fields)}"
+            )
+        kind = str(fields[key])
+        try:
+            if kind == "bool":
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError(value)
+                changes[key] = value.lower() in ("true", "1")
+            else:
+                changes[key] = int(value) if kind == "int" else float(value)
+        except ValueError:
+            raise argparse.ArgumentTypeError(
+                f"{part!r}: {key} takes a{'n' if kind == 'int' else ''} {kind}"
+            ) from None
+    return dataclasses.replace(cfg, **changes)
+
+
 def _cmd_make(args: argparse.Namespace) -> int:
     out, code = _run(
         lambda: make_study(
@@ -1037,6 +1081,7 @@ def _cmd_make(args: argparse.Namespace) -> int:
             force=args.force,
             height=args.height,
             progress=not args.quiet,
+            axis=args.axis,
         )
     )
     if code:
@@ -1098,6 +1143,15 @@ def register(subparsers: Any) -> None:
     m.add_argument("--limit", type=int, default=None, help="only the first N images")
     m.add_argument("--height", type=int, default=360, help="display height of the results (default 360)")
     m.add_argument("--force", action="store_true", help="replace an existing study (answers included)")
+    m.add_argument(
+        "--axis",
+        type=_axis_arg,
+        default=None,
+        metavar="OPTIONS",
+        help="options of the axis method for the objectir side, to rate a variant of the default: "
+        "'banded' (objectir.axis.BANDED), or KEY=VALUE pairs of objectir.axis.AxisConfig, comma-separated, "
+        "optionally after 'banded,' (e.g. 'banded,rank=6,crop=0')",
+    )
     m.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     m.set_defaults(func=_cmd_make)
     s = sub.add_parser(
