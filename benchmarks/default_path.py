@@ -7,6 +7,8 @@ Times, per width ratio (0.5 and 1.5) and torch thread count (1 and 2, ``--thread
 - ``axis+boxes``: the same with the annotated boxes (no detection of boxes; faces still run);
 - ``solver``: ``method="solver"`` with the annotated boxes (the paper's objective, per image);
 - the parts of the default path (``info["time_detect"/"time_mesh"/"time_warp"]``);
+- ``axis[OPTIONS]``: with ``--axis OPTIONS``, ``retarget(img, r)`` with that variant of the axis
+  method (``objectir study make --axis``'s syntax);
 - the **floor**: one ``F.interpolate(..., antialias=True)`` to the same size, the least any
   resize costs, timed alternately with the methods so that load on a shared machine hits both.
 
@@ -37,6 +39,7 @@ sys.path.insert(0, str(ROOT / "src"))
 
 import objectir  # noqa: E402
 from objectir.evaluation.report import _machine  # noqa: E402
+from objectir.evaluation.study import _axis_arg  # noqa: E402
 
 
 def _load(data: Path) -> tuple[np.ndarray, np.ndarray]:
@@ -55,7 +58,16 @@ def main() -> None:
     p.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/retarget-dev")
     p.add_argument("--repeats", type=int, default=15)
     p.add_argument("--threads", default="1,2")
+    p.add_argument(
+        "--axis",
+        action="append",
+        default=[],
+        metavar="OPTIONS",
+        help="also time a variant of the axis method (as `objectir study make --axis`: 'banded', "
+        "'banded,texture=true', ...); repeatable",
+    )
     args = p.parse_args()
+    variants = {f"axis[{a}]": objectir.Retargeter(axis=_axis_arg(a)) for a in args.axis}
     img, boxes = _load(args.data)
     t_img = torch.as_tensor(img.copy()).permute(2, 0, 1)[None].float() / 255
     print(f"machine: {_machine()}; torch {torch.__version__}; image {img.shape[1]}x{img.shape[0]}")
@@ -71,6 +83,8 @@ def main() -> None:
                     img, r, boxes=boxes, method="solver", return_result=True
                 ),
             }
+            for name, rt in variants.items():
+                runs[name] = lambda r=ratio, rt=rt: objectir.retarget(img, r, retargeter=rt, return_result=True)
             for fn in runs.values():
                 fn()
                 fn()
