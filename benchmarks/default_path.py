@@ -84,7 +84,9 @@ def main() -> None:
                 ),
             }
             for name, rt in variants.items():
-                runs[name] = lambda r=ratio, rt=rt: objectir.retarget(img, r, retargeter=rt, return_result=True)
+                runs[name] = lambda r=ratio, rt=rt: objectir.retarget(
+                    img, r, retargeter=rt, return_result=True
+                )
             for fn in runs.values():
                 fn()
                 fn()

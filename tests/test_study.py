@@ -208,7 +208,8 @@ class TestMakeStudy:
 
         monkeypatch.setattr(mod, "retarget", spy)
         study = make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "s", height=H, limit=1)
-        assert len(calls) == 1 and calls[0][1] == {} and calls[0][0][1] == 0.5
+        alias = [c for c in calls if "method" not in c[1]]  # (availability probes run other methods)
+        assert len(alias) == 1 and alias[0][1] == {"retargeter": None} and alias[0][0][1] == 0.5
         out = np.asarray(Image.open(study / "key" / "outputs" / "a_0.5x_objectir.png"))
         assert out.shape == (32, 24, 3)
 
