@@ -523,3 +523,19 @@ class TestSeamLikeResampling:
         assert np.array_equal(
             objectir.retarget(img, 0.5, retargeter=tex), objectir.retarget(img, 0.5, retargeter=plain)
         )
+
+    def test_whole_columns_with_texture(self) -> None:
+        """texture=True without bands: a one-axis enlargement is resampled seam-like from the whole-column
+        mesh (the same meshes as the default); a two-axis change is not affected."""
+        img = (0.5 + 0.1 * np.random.default_rng(4).random((48, 64, 3))) * 255
+        img = img.astype(np.uint8)
+        tex = objectir.Retargeter(axis=AxisConfig(texture=True))
+        res = objectir.retarget(img, 1.5, retargeter=tex, return_result=True)
+        ref = objectir.retarget(img, 1.5, return_result=True)
+        assert torch.equal(res.target_mesh.vertices, ref.target_mesh.vertices)
+        t = torch.as_tensor(img).permute(2, 0, 1)[None].float() / 255
+        want = banded_resample(t, res.source_mesh, res.target_mesh, texture=True)
+        assert torch.allclose(res.tensor, want.clamp(0, 1), atol=1 / 255 + 1e-6)
+        assert not np.array_equal(res.image, ref.image)
+        both = (1.25, 1.5)
+        assert np.array_equal(objectir.retarget(img, both, retargeter=tex), objectir.retarget(img, both))

@@ -66,7 +66,8 @@ class AxisConfig:
         bands: above 1, a one-axis change gives each of ``bands`` strips across the axis its
             own cell scales (:func:`banded_scales`): a plain stretch of sky above an object can
             give way where the object cannot. 0 or 1: whole columns (rows).
-        texture: with ``bands``, resample stretched cells seam-like (:func:`banded_resample`).
+        texture: resample stretched cells seam-like (:func:`banded_resample`), with or without
+            ``bands`` (one-axis changes).
         per_term: apply ``contrast`` to each map's statistic (in [0, 1]) before weighting it,
             instead of to the sum relative to its maximum: textured cells keep their weight
             whatever the saliency elsewhere.

@@ -33,7 +33,7 @@ from torch import Tensor, nn
 
 from ._checks import ShapeError, as_boxes, check_choice, check_grid, check_image, check_size
 from ._convert import from_tensor, to_tensor
-from .axis import AxisConfig, area_prefilter, axis_resample, banded_resample, solve_axis_mesh
+from .axis import AxisConfig, _is_banded, area_prefilter, axis_resample, banded_resample, solve_axis_mesh
 from .mesh import Mesh, uses_inverse_deformation
 from .methods import Method, PlanJob, get_method, method_names, register_method, resolve_method
 from .solver import SolverConfig, invert_mesh, solve_mesh
@@ -674,6 +674,8 @@ class Retargeter(nn.Module):
         with _torch_threads(self.warp_threads):
             axis_warp = info.get("method") == "axis" and self.antialias
             banded = axis_warp and any(a.get("bands") for a in info.get("axis", []))
+            # seam-like resampling asked for on whole-column (row) meshes: one-axis changes
+            banded = banded or (axis_warp and self.axis.texture and _is_banded(src, tgt) >= 0)
             reduces = size[0] < image.shape[-2] or size[1] < image.shape[-1]
             default_warper = type(self.warper) is Warper and self.warper.mode == "bilinear"
             if banded and default_warper:
