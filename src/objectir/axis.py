@@ -272,7 +272,7 @@ def _active_set(q: np.ndarray, g: np.ndarray, groups: int, b: np.ndarray, lo: fl
         gf = member[free]
         live = np.bincount(gf, minlength=groups) > 0  # a group with every member fixed
         ones = (gf[:, None] == np.flatnonzero(live)[None]).astype(np.float64)  # (nf, live)
-        r = -g[free] - q[np.ix_(free, fixed)] @ val[fixed]
+        r = -(g + q @ np.where(fixed, val, 0.0))[free]  # a product, not a copy of q's fixed columns
         rest = (b - np.bincount(member[fixed], weights=val[fixed], minlength=groups))[live]
         yz = _block_solve(q, free, groups, np.hstack([r[:, None], ones]))
         y, z = yz[:, 0], yz[:, 1:]
