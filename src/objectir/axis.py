@@ -595,6 +595,17 @@ def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
     return _box_average(out, sv[:, :, 0, 1], tv[:, :, 0, 1], -2)
 
 
+def _footprints(e: Tensor, n_in: int, centre: Tensor | None = None) -> tuple[Tensor, Tensor]:
+    """The input interval ``[lo, hi]`` each output pixel averages: ``e`` (``(..., m + 1)``) holds the
+    input position of every output pixel edge; the interval is at least one pixel wide (linear
+    interpolation where the warp stretches), centred on the pixel's centre or on ``centre``."""
+    if centre is None:
+        centre = 0.5 * (e[..., 1:] + e[..., :-1])
+    foot = (e[..., 1:] - e[..., :-1]).clamp(min=1.0)
+    lo = (centre - foot / 2).clamp(0, n_in)
+    return lo, torch.maximum((centre + foot / 2).clamp(0, n_in), lo + 1e-6)
+
+
 def _read_cumsum(x: Tensor, lo: Tensor, hi: Tensor) -> Tensor:
     """Mean of ``x`` (``(B, C, rows, n)``, piecewise constant along the last axis) over each
     interval ``[lo, hi]`` (input pixels, ``hi > lo``): ``(B, m)`` for every row alike, or
@@ -652,10 +663,7 @@ def axis_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
         ks, kd = ks.to(out.dtype), kd.to(out.dtype)
         edges = torch.arange(n_out + 1, device=out.device, dtype=out.dtype)[None]
         e = _axis_map(kd, ks, edges)  # (B, n_out + 1): input position of each output pixel edge
-        centre = 0.5 * (e[:, 1:] + e[:, :-1])
-        foot = (e[:, 1:] - e[:, :-1]).clamp(min=1.0)
-        lo = (centre - foot / 2).clamp(0, n_in)
-        hi = torch.maximum((centre + foot / 2).clamp(0, n_in), lo + 1e-6)
+        lo, hi = _footprints(e, n_in)
         x = out if dim == -1 else out.transpose(-1, -2)
         res = _read_cumsum(x, lo, hi)
         out = res if dim == -1 else res.transpose(-1, -2)
@@ -775,13 +783,12 @@ def banded_resample(image: Tensor, source: Mesh, target: Mesh, *, texture: bool 
         kt = tv[i, li, :, 0].to(dt) * (1 - t) + tv[i, li + 1, :, 0].to(dt) * t  # (rows, K + 1)
         ks = sv[i, li, :, 0].to(dt)
         e = _axis_map(kt, ks, edges)  # (rows, n_out + 1) input position of each output edge
-        centre = 0.5 * (e[:, 1:] + e[:, :-1])
+        centre = None
         if texture:
             coh = _edge_coherence(x[i : i + 1].detach())[0]
-            centre = _seam_like(centre, e[:, 1:] - e[:, :-1], yc, coh).clamp(0.5, n_in - 0.5)
-        foot = (e[:, 1:] - e[:, :-1]).clamp(min=1.0)
-        lo = (centre - foot / 2).clamp(0, n_in)
-        hi = torch.maximum((centre + foot / 2).clamp(0, n_in), lo + 1e-6)
+            mid = 0.5 * (e[:, 1:] + e[:, :-1])
+            centre = _seam_like(mid, e[:, 1:] - e[:, :-1], yc, coh).clamp(0.5, n_in - 0.5)
+        lo, hi = _footprints(e, n_in, centre)
         outs.append(_read_cumsum(x[i : i + 1], lo[None], hi[None])[0])
     out = torch.stack(outs)
     if axis == 0:
