@@ -589,8 +589,7 @@ def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
         [0.5, 0.5, 0.5, 0.5, 0.5, 0.5]
     """
     b = image.shape[0]
-    sv = source.vertices.expand(b, -1, -1, -1) if source.batch_size == 1 else source.vertices
-    tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
+    sv, tv = source.expand(b).vertices, target.expand(b).vertices
     out = _box_average(image, sv[:, 0, :, 0], tv[:, 0, :, 0], -1)
     return _box_average(out, sv[:, :, 0, 1], tv[:, :, 0, 1], -2)
 
@@ -649,8 +648,7 @@ def axis_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
     from .warp import _axis_map
 
     b = image.shape[0]
-    sv = source.vertices.expand(b, -1, -1, -1) if source.batch_size == 1 else source.vertices
-    tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
+    sv, tv = source.expand(b).vertices, target.expand(b).vertices
     out = image
     h2, w2 = target.size
     for dim, ks, kd, n_out in (
@@ -765,8 +763,7 @@ def banded_resample(image: Tensor, source: Mesh, target: Mesh, *, texture: bool 
             "banded_resample needs banded meshes that change one axis (objectir.axis.banded_scales)"
         )
     b = image.shape[0]
-    sv = source.vertices.expand(b, -1, -1, -1) if source.batch_size == 1 else source.vertices
-    tv = target.vertices.expand(b, -1, -1, -1) if target.batch_size == 1 else target.vertices
+    sv, tv = source.expand(b).vertices, target.expand(b).vertices
     x = image
     if axis == 0:  # columns become rows
         x, sv, tv = x.transpose(-1, -2), sv.transpose(1, 2).flip(-1), tv.transpose(1, 2).flip(-1)
