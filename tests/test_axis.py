@@ -386,6 +386,26 @@ class TestBandedSolver:
         assert np.allclose(c, c2) and c.sum() == pytest.approx(3.0)
 
 
+class TestTopFraction:
+    def test_small_object_counts_with_a_small_fraction(self) -> None:
+        """A small sharp object (a tenth of the height) outweighs texture over the whole height
+        once the statistic takes the strongest tenth of the rows instead of a quarter."""
+        g = torch.Generator().manual_seed(1)
+        img = torch.full((1, 3, 100, 80), 0.5)
+        img[..., :, 40:] += torch.rand(1, 1, 100, 40, generator=g) - 0.5  # texture, right half
+        img[..., 45:55, :40] = ((torch.arange(40) // 2) % 2).float()  # a small striped object
+        kw = {"cells": 8, "saliency": 0.0, "contrast": 1.0}
+        quarter = axis_importance(img.clamp(0, 1), torch.zeros(0, 4), 1, AxisConfig(top_fraction=0.25, **kw))
+        tenth = axis_importance(img.clamp(0, 1), torch.zeros(0, 4), 1, AxisConfig(top_fraction=0.1, **kw))
+        assert quarter[:3].max() < quarter[4:].min()  # diluted by the 90 plain rows of its columns
+        assert tenth[:3].min() > tenth[4:].max()
+
+    @pytest.mark.parametrize("bad", [0.0, -0.1, 1.5, "0.1"])
+    def test_rejects_bad_fraction(self, bad: object) -> None:
+        with pytest.raises(ValueError, match="top_fraction"):
+            AxisConfig(top_fraction=bad)  # type: ignore[arg-type]
+
+
 class TestRankImportance:
     def test_invariant_to_global_contrast(self) -> None:
         """Ranks adapt to the photo: halving the image's contrast leaves the resistances as they are."""

@@ -80,6 +80,9 @@ class AxisConfig:
             beside it over the largest: a change of scale in plain sky is not seen.
         shear: weight of the offset of a knot between the two lines of a strip (``bands``).
         shear_weight: extra shear weight per unit of the strip's resistance beside the knot.
+        top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
+            for a height change), this fraction of them: small, a small object (a kite, a
+            person far away) counts as much as one that fills the column.
 
     :data:`BANDED` is the banded variant that was rated blind (``docs/benchmarks.md``).
     """
@@ -104,12 +107,30 @@ class AxisConfig:
     smooth_floor: float = 0.02
     shear: float = 0.1
     shear_weight: float = 1.0
+    top_fraction: float = 0.25
+
+    def __post_init__(self) -> None:
+        if not (isinstance(self.top_fraction, (int, float)) and 0 < self.top_fraction <= 1):
+            raise ValueError(
+                "top_fraction must be a fraction in (0, 1] of a cell's rows (columns), "
+                f"got {self.top_fraction!r}"
+            )
 
 
-BANDED = AxisConfig(bands=8, per_term=True, contrast=1.0, rank=3.0)
+BANDED = AxisConfig(
+    bands=8,
+    per_term=True,
+    contrast=1.0,
+    rank=3.0,
+    min_scale=0.05,
+    crop=0.15,
+    crop_cost=2.0,
+    top_fraction=0.25,
+)
 """The banded axis method (per-strip column scales, rank importance) as rated in the studies of
-``docs/benchmarks.md``: ``Retargeter(axis=BANDED)``. Not the default: it did not beat the default
-on held-out photos."""
+``docs/benchmarks.md``: ``Retargeter(axis=BANDED)``, with the squeeze, crop and statistic of the
+earlier defaults it was rated with. Not the default: it did not beat the default on
+held-out photos."""
 
 
 def _energy(image: Tensor) -> Tensor:
@@ -142,11 +163,13 @@ def axis_importance(
     """Resistance to change of each input cell along ``axis`` (1: columns, 0: rows).
 
     A cell's resistance is ``floor + structure * e + box_weight * sum(box coverage)`` with
-    ``e`` the mean of the strongest quarter of the edge energy across the cell (a column that
-    holds a thin structure anywhere is as important as the structure), box coverage the
+    ``e`` the mean of the strongest ``cfg.top_fraction`` of the rows (columns) of the edge
+    energy across the cell (a column that holds a thin structure anywhere is as important as
+    the structure), box coverage the
     fraction of the cell's extent inside each box's extent along the axis (a box protects the
     whole cell whatever its height), faces weighted ``face_weight`` instead. An importance map
-    in [0, 1] adds ``box_weight`` times its strongest quarter.
+    in [0, 1] adds ``box_weight`` times the same statistic of it, the saliency map ``saliency``
+    times its own.
 
     Args:
         image: ``(1, C, H, W)`` image.
@@ -158,7 +181,7 @@ def axis_importance(
         saliency: optional ``(1, 1, h, w)`` saliency map in [0, 1] of any size (weighted
             ``cfg.saliency``).
         bands: above 1, the resistance of each cell within each of ``bands`` equal strips
-            across the axis (horizontal strips for columns): the strongest quarter is taken
+            across the axis (horizontal strips for columns): the strongest rows are taken
             within the strip, and a box counts by the fraction of the strip it covers.
 
     Returns:
@@ -191,7 +214,7 @@ def axis_importance(
         band = prof[:, idx].amax(-1)  # (across, cells): the strongest pixel across each cell
         for s in range(nb):
             part = band[rows[s] : max(rows[s + 1], rows[s] + 1)]
-            k = max(1, part.shape[0] // 4)
+            k = max(1, int(part.shape[0] * cfg.top_fraction))
             top = part.topk(k, dim=0).values.mean(0).to(torch.float64).numpy()
             res[s] += weight * (top**cfg.contrast if cfg.per_term else top)
     if cfg.rank > 0 and res.size > 1 and float(res.max() - res.min()) > 1e-9:
