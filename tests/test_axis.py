@@ -232,8 +232,10 @@ class TestAreaPrefilter:
         img = np.zeros((32, 96, 3), np.uint8)
         img[:, ::2] = 255
         img[:, 40:56] = (np.random.default_rng(0).random((32, 16, 3)) * 255).astype(np.uint8)
-        out = objectir.retarget(img, 0.4, boxes=[[40, 0, 56, 32]]).astype(float)
-        res = objectir.retarget(img, 0.4, boxes=[[40, 0, 56, 32]], return_result=True)
+        # squeezed hard (to 1/20) and not cropped: the stripes are averaged, not aliased
+        r = objectir.Retargeter(axis=AxisConfig(min_scale=0.05, crop=0.0))
+        out = objectir.retarget(img, 0.4, boxes=[[40, 0, 56, 32]], retargeter=r).astype(float)
+        res = objectir.retarget(img, 0.4, boxes=[[40, 0, 56, 32]], return_result=True, retargeter=r)
         (box,) = res.mapped_boxes[0].tolist()
         left = out[:, : int(box[0]) - 1]
         assert left.std() < 40  # no aliased stripes where the plain pattern was squeezed

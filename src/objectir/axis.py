@@ -54,12 +54,15 @@ class AxisConfig:
         structure: weight of the image structure (edge energy) of a cell.
         floor: resistance every cell has (so plain regions change smoothly, not to nothing).
         smooth: weight of the difference of neighbouring cells' scales.
-        min_scale: smallest scale of a cell when reducing (0.05: at most 20x squeezed).
+        min_scale: smallest scale of a cell when reducing (0.3: at most about 3x squeezed; a
+            column squeezed much more shows as a smeared vertical streak, so what does not fit
+            is cropped or spread over more columns instead).
         max_scale: largest scale of a cell when enlarging.
         crop: largest fraction of the axis that may be cropped (both ends together) when
             reducing; 0 disables the crop operator.
-        crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1): 2 crops only
-            margins much plainer than what lies between.
+        crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1, the
+            default: a margin is cut when that costs less than squeezing what lies between;
+            2 crops only margins much plainer).
         saliency: weight of the saliency map (:func:`objectir.detect.saliency_map`) of a cell.
         contrast: exponent on the resistances (relative to the largest) before the floor is
             added: above 1, plain cells give way before anything else does, as seams do.
@@ -94,10 +97,10 @@ class AxisConfig:
     structure: float = 2.0
     floor: float = 0.01
     smooth: float = 2.0
-    min_scale: float = 0.05
+    min_scale: float = 0.3
     max_scale: float = 2.5
-    crop: float = 0.15
-    crop_cost: float = 2.0
+    crop: float = 0.35
+    crop_cost: float = 1.0
     saliency: float = 5.0
     contrast: float = 4.0
     bands: int = 0
@@ -107,7 +110,7 @@ class AxisConfig:
     smooth_floor: float = 0.02
     shear: float = 0.1
     shear_weight: float = 1.0
-    top_fraction: float = 0.25
+    top_fraction: float = 0.08
 
     def __post_init__(self) -> None:
         if not (isinstance(self.top_fraction, (int, float)) and 0 < self.top_fraction <= 1):
