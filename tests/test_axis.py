@@ -380,6 +380,19 @@ class TestBandedSolver:
         stiff = banded_scales(r, 0.6, AxisConfig(shear=1e4, shear_weight=0.0, smooth=0.0))
         assert np.abs(stiff[0] - stiff[2]).max() < 1e-2
 
+    @pytest.mark.parametrize("seed", range(3))
+    def test_tridiagonal_path_matches_the_general_one(self, seed: int) -> None:
+        """_qp's banded solves give the general active set's answer, per-pair smoothness too."""
+        rng = np.random.default_rng(seed)
+        m = rng.random(40) * rng.choice([0.2, 5.0, 20.0], 40) + 0.05
+        wk = rng.random(39) * rng.choice([0.0, 1.0, 50.0], 39)
+        d = np.diff(np.eye(40), axis=0)
+        q = np.diag(2 * m) + 2 * d.T @ (wk[:, None] * d)
+        for total, lo, hi in ((14.0, 0.3, 1.0), (60.0, 1.0, 2.5)):
+            c, _ = _qp(m, total, lo, hi, wk)
+            ref = _active_set(q, -2 * m, 1, np.array([total]), lo, hi)
+            assert np.allclose(c, ref, atol=1e-9) and c.sum() == pytest.approx(total)
+
     def test_active_set_one_group_is_the_qp(self) -> None:
         """One group: the same answer as _qp's single sum."""
         m = np.array([0.1, 0.1, 5.0, 5.0, 0.1])
@@ -406,6 +419,12 @@ class TestTopFraction:
     def test_rejects_bad_fraction(self, bad: object) -> None:
         with pytest.raises(ValueError, match="top_fraction"):
             AxisConfig(top_fraction=bad)  # type: ignore[arg-type]
+
+
+class TestAxisScalesWeights:
+    def test_axis_scales_checks_the_weights(self) -> None:
+        with pytest.raises(ValueError, match="smooth"):
+            axis_scales(np.ones(8), 0.5, AxisConfig(), smooth=np.ones(3))
 
 
 class TestRankImportance:

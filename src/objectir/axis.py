@@ -320,21 +320,90 @@ def _active_set(q: np.ndarray, g: np.ndarray, groups: int, b: np.ndarray, lo: fl
     return np.clip(c, lo, hi)
 
 
-def _qp(m: np.ndarray, total: float, lo: float, hi: float, smooth: float) -> tuple[np.ndarray, float]:
-    """``min sum m (c - 1)^2 + smooth sum (c[j+1] - c[j])^2`` s.t. ``sum c = total``, ``lo <= c <= hi``."""
+def _tridiagonal_active_set(
+    diag: np.ndarray,
+    off: np.ndarray,
+    g: np.ndarray,
+    total: float,
+    lo: float,
+    hi: float,
+    start: np.ndarray | None = None,
+) -> np.ndarray:
+    """:func:`_active_set` for one group and a tridiagonal ``q`` (``diag``, ``off`` its diagonal
+    and first off-diagonal): a reduced tridiagonal matrix is still tridiagonal (dropping a
+    variable decouples its neighbours), so each step is two banded solves of O(n). ``start``: a
+    nearby solution whose bounds are tried first (the crop search's previous step)."""
+    from scipy.linalg import solveh_banded  # type: ignore[import-untyped]
+
+    n = diag.shape[0]
+
+    def qmul(x: np.ndarray) -> np.ndarray:
+        y = diag * x
+        y[:-1] += off * x[1:]
+        y[1:] += off * x[:-1]
+        return y
+
+    fixed = np.zeros(n, dtype=bool)
+    val = np.zeros(n)
+    if start is not None and start.shape == (n,):
+        at_lo, at_hi = start <= lo + 1e-12, start >= hi - 1e-12
+        fixed = at_lo | at_hi
+        val[at_lo], val[at_hi] = lo, hi
+        if fixed.all():
+            fixed[:] = False
+            val[:] = 0.0
+    c = np.zeros(n)
+    for _ in range(4 * n):
+        free = np.flatnonzero(~fixed)
+        if not free.size:
+            break
+        r = -(g + qmul(np.where(fixed, val, 0.0)))[free]
+        ab = np.zeros((2, free.size))
+        ab[1] = diag[free]
+        nxt = free[1:] == free[:-1] + 1  # neighbours that are both free stay coupled
+        ab[0, 1:] = np.where(nxt, off[np.minimum(free[:-1], n - 2)], 0.0)
+        yz = solveh_banded(ab, np.stack([r, np.ones(free.size)], 1), check_finite=False)
+        y, z = yz[:, 0], yz[:, 1]
+        lam = (y.sum() - (total - val[fixed].sum())) / z.sum()
+        c = val.copy()
+        c[free] = y - z * lam
+        low, high = ~fixed & (c < lo - 1e-12), ~fixed & (c > hi + 1e-12)
+        if low.any() or high.any():  # fix every violated bound at once
+            fixed |= low | high
+            val[low], val[high] = lo, hi
+            continue
+        mult = qmul(c) + g + lam  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
+        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
+        if not bad.any():
+            break
+        fixed &= ~bad
+    return np.clip(c, lo, hi)
+
+
+def _qp(
+    m: np.ndarray,
+    total: float,
+    lo: float,
+    hi: float,
+    smooth: float | np.ndarray,
+    start: np.ndarray | None = None,
+) -> tuple[np.ndarray, float]:
+    """``min sum m (c - 1)^2 + sum smooth (c[j+1] - c[j])^2`` s.t. ``sum c = total``, ``lo <= c <= hi``
+    (``smooth`` a number or one weight per pair of neighbours; ``start`` a nearby solution)."""
     n = m.shape[0]
     total = float(min(max(total, lo * n), hi * n))
-    q = np.diag(2.0 * m)
-    if n > 1 and smooth > 0:
-        d = np.diff(np.eye(n), axis=0)
-        q = q + 2.0 * smooth * d.T @ d
-    c = _active_set(q, -2.0 * m, 1, np.array([total]), lo, hi)  # -2m: (c - 1)^2
-    energy = float(np.sum(m * (c - 1) ** 2) + smooth * np.sum(np.diff(c) ** 2))
+    wk = np.broadcast_to(np.asarray(smooth, dtype=np.float64), (max(n - 1, 0),)).astype(np.float64)
+    diag = 2.0 * np.asarray(m, dtype=np.float64)
+    if n > 1:
+        diag[:-1] += 2.0 * wk
+        diag[1:] += 2.0 * wk
+    c = _tridiagonal_active_set(diag, -2.0 * wk, -2.0 * m, total, lo, hi, start)  # -2m: (c - 1)^2
+    energy = float(np.sum(m * (c - 1) ** 2) + np.sum(wk * np.diff(c) ** 2))
     return c, energy
 
 
 def axis_scales(
-    resistance: np.ndarray, ratio: float, cfg: AxisConfig
+    resistance: np.ndarray, ratio: float, cfg: AxisConfig, smooth: np.ndarray | None = None
 ) -> tuple[np.ndarray, tuple[int, int], float]:
     """Scales of each cell for a change of ``ratio`` along the axis, and the cells cropped.
 
@@ -347,6 +416,8 @@ def axis_scales(
         resistance: ``(N,)`` per-cell resistance (:func:`axis_importance`).
         ratio: output length / input length.
         cfg: options.
+        smooth: optional ``(N - 1,)`` smoothness weight of each pair of neighbouring cells
+            (default ``cfg.smooth`` for every pair).
 
     Returns:
         ``(scales, (cropped_start, cropped_end), energy)``: ``scales`` has one entry per kept
@@ -360,14 +431,19 @@ def axis_scales(
     """
     n = resistance.shape[0]
     total = ratio * n
+    wk = np.full(max(n - 1, 0), cfg.smooth) if smooth is None else np.asarray(smooth, dtype=np.float64)
+    if wk.shape != (max(n - 1, 0),):
+        raise ValueError(
+            f"smooth must hold one weight per pair of neighbouring cells ({n - 1}), got shape {wk.shape}"
+        )
     if ratio >= 1:
-        c, e = _qp(resistance, total, 1.0, max(cfg.max_scale, ratio), cfg.smooth)
+        c, e = _qp(resistance, total, 1.0, max(cfg.max_scale, ratio), wk)
         return c, (0, 0), e
     lo = min(cfg.min_scale, ratio)
 
-    def solve(a: int, b: int) -> tuple[np.ndarray, float]:
+    def solve(a: int, b: int, near: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         keep = resistance[a : n - b]
-        c, e = _qp(keep, total, lo, 1.0, cfg.smooth)
+        c, e = _qp(keep, total, lo, 1.0, wk[a : max(a, n - b - 1)], near)
         cut = float(resistance[:a].sum() + resistance[n - b :].sum()) * cfg.crop_cost
         return c, e + cut
 
@@ -375,8 +451,9 @@ def axis_scales(
     best_c, best_e = solve(0, 0)
     max_cut = math.floor(cfg.crop * n + 1e-9)
     while a + b < max_cut and (n - a - b - 1) >= total:
-        options = [(a + 1, b), (a, b + 1)]
-        trials = [(solve(*o), o) for o in options]
+        # the previous solution without the cut cell starts each trial (same optimum, fewer steps)
+        options = [((a + 1, b), best_c[1:]), ((a, b + 1), best_c[:-1])]
+        trials = [(solve(*o, near), o) for o, near in options]
         (c, e), o = min(trials, key=lambda t: t[0][1])
         if e >= best_e - 1e-12:
             break
