@@ -20,6 +20,7 @@ from objectir.axis import (
     banded_resample,
     banded_scales,
     solve_axis_mesh,
+    straight_lines,
 )
 from objectir.evaluation.measures import cross_axis_stretch, line_bending, mesh_point_map
 
@@ -421,7 +422,43 @@ class TestTopFraction:
             AxisConfig(top_fraction=bad)  # type: ignore[arg-type]
 
 
-class TestAxisScalesWeights:
+def _slanted_line_scene() -> torch.Tensor:
+    """A flat image with a textured block on the left (resists) and a dark diagonal line across."""
+    g = torch.Generator().manual_seed(2)
+    img = torch.full((1, 3, 80, 120), 0.7)
+    img[..., 10:70, 5:35] = torch.rand(1, 3, 60, 30, generator=g)
+    t = torch.linspace(0, 1, 400)
+    x, y = (10 + 100 * t).round().long(), (70 - 60 * t).round().long()
+    for d in (-1, 0, 1):
+        img[..., (y + d).clamp(0, 79), x] = 0.05
+    return img
+
+
+class TestStraightLines:
+    def test_finds_a_drawn_line_deterministically(self) -> None:
+        img = _slanted_line_scene()
+        a, b = straight_lines(img), straight_lines(img)
+        assert np.array_equal(a, b) and a.shape[1] == 4
+        slope = (a[:, 3] - a[:, 1]) / np.where(a[:, 2] == a[:, 0], np.nan, a[:, 2] - a[:, 0])
+        assert np.nanmin(np.abs(slope + 0.6)) < 0.1  # the drawn line: dy/dx = -60/100
+        assert straight_lines(torch.full((1, 3, 40, 40), 0.5)).shape == (0, 4)
+
+    def test_keeps_a_slanted_line_straight(self) -> None:
+        """With ``straight`` the columns the line crosses take nearly one scale: the mapped line
+        bends less than without."""
+        img = _slanted_line_scene()
+
+        def bend(cfg: AxisConfig) -> float:
+            src, tgt, _ = solve_axis_mesh(img, torch.zeros(0, 4), (80, 60), cfg)
+            t = torch.linspace(0.05, 0.95, 50, dtype=torch.float64)
+            pts = torch.stack([10 + 100 * t, 70 - 60 * t], -1)
+            out = np.asarray(mesh_point_map(src, tgt)(pts.numpy()))
+            fit = np.polyfit(out[:, 0], out[:, 1], 1)
+            return float(np.abs(np.polyval(fit, out[:, 0]) - out[:, 1]).max())
+
+        plain, some, strong = (bend(AxisConfig(straight=w)) for w in (0.0, 20.0, 100.0))
+        assert plain > 1.0 and some < 0.8 * plain and strong < 0.4 * plain
+
     def test_axis_scales_checks_the_weights(self) -> None:
         with pytest.raises(ValueError, match="smooth"):
             axis_scales(np.ones(8), 0.5, AxisConfig(), smooth=np.ones(3))

@@ -39,6 +39,7 @@ __all__ = [
     "banded_resample",
     "banded_scales",
     "solve_axis_mesh",
+    "straight_lines",
 ]
 
 
@@ -83,6 +84,11 @@ class AxisConfig:
             beside it over the largest: a change of scale in plain sky is not seen.
         shear: weight of the offset of a knot between the two lines of a strip (``bands``).
         shear_weight: extra shear weight per unit of the strip's resistance beside the knot.
+        straight: above 0, long straight slanted lines of the image (a cable, a roof's edge, a
+            clock's hand; :func:`straight_lines`) stay straight: the neighbouring cells a line
+            crosses get an extra smoothness weight of ``straight`` times the largest
+            resistance per unit of the line's extent along the axis (over the axis length), so
+            they take nearly one scale. Horizontal and vertical lines stay straight anyway.
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
             for a height change), this fraction of them: small, a small object (a kite, a
             person far away) counts as much as one that fills the column.
@@ -111,6 +117,7 @@ class AxisConfig:
     shear: float = 0.1
     shear_weight: float = 1.0
     top_fraction: float = 0.08
+    straight: float = 0.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.top_fraction, (int, float)) and 0 < self.top_fraction <= 1):
@@ -338,7 +345,7 @@ def _tridiagonal_active_set(
     n = diag.shape[0]
 
     def qmul(x: np.ndarray) -> np.ndarray:
-        y = diag * x
+        y: np.ndarray = diag * x
         y[:-1] += off * x[1:]
         y[1:] += off * x[:-1]
         return y
@@ -519,6 +526,46 @@ def banded_scales(strips: np.ndarray, ratio: float, cfg: AxisConfig, aspect: flo
     return c.reshape(nl, n)
 
 
+def straight_lines(image: Tensor, min_length: float = 0.2) -> np.ndarray:
+    """Long straight segments of ``image``: ``(K, 4)`` ``[x1, y1, x2, y2]`` in its pixels.
+
+    Canny edges of the luminance (``sigma=1.5``), then the probabilistic Hough transform
+    (scikit-image, a fixed seed: deterministic), segments at least ``min_length`` times the
+    image's shorter side.
+    """
+    from skimage.feature import canny
+    from skimage.transform import probabilistic_hough_line
+
+    img = image[0].detach().to(torch.float32).cpu()
+    gray = img.mean(0) if img.shape[0] != 3 else 0.299 * img[0] + 0.587 * img[1] + 0.114 * img[2]
+    g = gray.numpy().astype(np.float64)
+    if min(g.shape) < 8 or float(g.max() - g.min()) < 1e-6:
+        return np.zeros((0, 4))
+    edges = canny(g, sigma=1.5)  # type: ignore[no-untyped-call]
+    length = max(4, int(min_length * min(g.shape)))
+    found = probabilistic_hough_line(  # type: ignore[no-untyped-call]
+        edges, threshold=20, line_length=length, line_gap=2, rng=0
+    )
+    return np.array([[x1, y1, x2, y2] for (x1, y1), (x2, y2) in found], dtype=np.float64).reshape(-1, 4)
+
+
+def _straight_weights(segments: np.ndarray, axis: int, along: float, n: int, weight: float) -> np.ndarray:
+    """``(n - 1,)`` extra smoothness of each pair of neighbouring cells that slanted segments cross."""
+    extra = np.zeros(max(n - 1, 0))
+    if segments.size == 0 or n < 2:
+        return extra
+    knots = np.linspace(0.0, along, n + 1)[1:-1]
+    a, b = (segments[:, 0], segments[:, 2]) if axis == 1 else (segments[:, 1], segments[:, 3])
+    da, db = (
+        np.abs(b - a),
+        np.abs((segments[:, 3] - segments[:, 1]) if axis == 1 else (segments[:, 2] - segments[:, 0])),
+    )
+    slanted = (da > 2 * along / n) & (db > 0.2 * da)  # spans two cells or more, not along the axis
+    for lo, hi, ext in zip(np.minimum(a, b)[slanted], np.maximum(a, b)[slanted], da[slanted], strict=True):
+        extra[(knots > lo) & (knots < hi)] += weight * ext / along
+    return extra
+
+
 def _lines(start: float, end: float, scales: np.ndarray, out_len: float, cells: int) -> tuple[Tensor, Tensor]:
     """Vertex coordinates of the input cells on ``[start, end]`` and of their output cells.
 
@@ -578,6 +625,7 @@ def solve_axis_mesh(
     if cfg.bands > 1 and ((h == h2) != (w == w2)):
         return _banded_mesh(image, boxes, out_size, cfg, labels, importance, saliency)
     axes = {}
+    segments = None
     for axis, (n_in, n_out) in ((1, (w, w2)), (0, (h, h2))):
         if n_in == n_out:
             axes[axis] = (torch.linspace(0, n_in, cfg.lines + 1, dtype=torch.float64),) * 2
@@ -585,7 +633,13 @@ def solve_axis_mesh(
         res = axis_importance(
             image, boxes, axis, cfg, labels=labels, importance=importance, saliency=saliency
         )
-        scales, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg)
+        smooth = None
+        if cfg.straight > 0:
+            if segments is None:
+                segments = straight_lines(image)
+            smooth = cfg.smooth + _straight_weights(segments, axis, n_in, cfg.cells, cfg.straight * res.max())
+            info["straight_lines"] = int(segments.shape[0])
+        scales, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg, smooth)
         cell = n_in / cfg.cells
         start, end = ca * cell, n_in - cb * cell
         # the kept cells were solved in units of an input cell; rescale to the kept window
