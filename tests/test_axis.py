@@ -459,6 +459,18 @@ class TestStraightLines:
         plain, some, strong = (bend(AxisConfig(straight=w)) for w in (0.0, 20.0, 100.0))
         assert plain > 1.0 and some < 0.8 * plain and strong < 0.4 * plain
 
+    def test_shortest_line(self) -> None:
+        """Segments shorter than ``min_length`` times the shorter side are not returned."""
+        img = _slanted_line_scene()  # the drawn line is about 117 px long, the shorter side 80
+        assert straight_lines(img, 0.2).shape[0] > 0 and straight_lines(img, 1.6).shape[0] == 0
+
+    @pytest.mark.parametrize(
+        ("key", "bad"), [("straight", -1.0), ("straight_length", 0.0), ("straight", "x")]
+    )
+    def test_rejects_bad_options(self, key: str, bad: object) -> None:
+        with pytest.raises(ValueError, match=key):
+            AxisConfig(**{key: bad})  # type: ignore[arg-type]
+
     def test_axis_scales_checks_the_weights(self) -> None:
         with pytest.raises(ValueError, match="smooth"):
             axis_scales(np.ones(8), 0.5, AxisConfig(), smooth=np.ones(3))

@@ -89,6 +89,8 @@ class AxisConfig:
             crosses get an extra smoothness weight of ``straight`` times the largest
             resistance per unit of the line's extent along the axis (over the axis length), so
             they take nearly one scale. Horizontal and vertical lines stay straight anyway.
+        straight_length: the shortest line ``straight`` keeps, as a fraction of the image's
+            shorter side.
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
             for a height change), this fraction of them: small, a small object (a kite, a
             person far away) counts as much as one that fills the column.
@@ -118,8 +120,15 @@ class AxisConfig:
     shear_weight: float = 1.0
     top_fraction: float = 0.08
     straight: float = 0.0
+    straight_length: float = 0.2
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.straight, (int, float)) and self.straight >= 0):
+            raise ValueError(f"straight must be a weight >= 0 (0: off), got {self.straight!r}")
+        if not (isinstance(self.straight_length, (int, float)) and self.straight_length > 0):
+            raise ValueError(
+                f"straight_length must be > 0 (a fraction of the shorter side), got {self.straight_length!r}"
+            )
         if not (isinstance(self.top_fraction, (int, float)) and 0 < self.top_fraction <= 1):
             raise ValueError(
                 "top_fraction must be a fraction in (0, 1] of a cell's rows (columns), "
@@ -636,7 +645,7 @@ def solve_axis_mesh(
         smooth = None
         if cfg.straight > 0:
             if segments is None:
-                segments = straight_lines(image)
+                segments = straight_lines(image, cfg.straight_length)
             smooth = cfg.smooth + _straight_weights(segments, axis, n_in, cfg.cells, cfg.straight * res.max())
             info["straight_lines"] = int(segments.shape[0])
         scales, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg, smooth)
