@@ -71,6 +71,20 @@ class TestAxisScales:
         s, crop, _ = axis_scales(res, 1.5, AxisConfig())
         assert crop == (0, 0) and s.min() >= 1.0 and s[:8].mean() > s[8:16].mean()
 
+    def test_crop_edge_stops_before_a_subject(self) -> None:
+        """A plain margin, then a mildly resistant subject at the edge: without edge costs the crop
+        takes part of the subject; with them it stops at the subject's edge."""
+        res = np.full(32, 3.0)
+        res[:2], res[2:8], res[-2:] = 0.05, 1.0, 0.05
+        kw = {"crop": 0.35, "crop_cost": 1.0, "smooth": 0.5}
+        _, plain, _ = axis_scales(res, 0.5, AxisConfig(**kw))
+        _, edged, _ = axis_scales(res, 0.5, AxisConfig(crop_edge=0.5, **kw))
+        assert plain[0] > 2 and edged == (2, 2)
+
+    def test_rejects_bad_crop_edge(self) -> None:
+        with pytest.raises(ValueError, match="crop_edge"):
+            AxisConfig(crop_edge=-1.0)
+
     def test_crops_only_unimportant_margins(self) -> None:
         """A plain margin is cropped (within the bound); a busy one is not."""
         cfg = AxisConfig(crop=0.25)

@@ -84,6 +84,10 @@ class AxisConfig:
             beside it over the largest: a change of scale in plain sky is not seen.
         shear: weight of the offset of a knot between the two lines of a strip (``bands``).
         shear_weight: extra shear weight per unit of the strip's resistance beside the knot.
+        crop_edge: above 0, a crop that cuts through something costs ``crop_edge`` times the
+            smaller resistance of the two cells beside the cut (an object or structure on both
+            sides), and the crop search follows its path to the end, keeping the best cut: the
+            crop stops before a subject at the margin or takes it whole.
         straight: above 0, long straight slanted lines of the image (a cable, a roof's edge, a
             clock's hand; :func:`straight_lines`) stay straight: the neighbouring cells a line
             crosses get an extra smoothness weight of ``straight`` times the largest
@@ -121,8 +125,11 @@ class AxisConfig:
     top_fraction: float = 0.08
     straight: float = 0.0
     straight_length: float = 0.2
+    crop_edge: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.crop_edge, (int, float)) and self.crop_edge >= 0):
+            raise ValueError(f"crop_edge must be a weight >= 0 (0: off), got {self.crop_edge!r}")
         if not (isinstance(self.straight, (int, float)) and self.straight >= 0):
             raise ValueError(f"straight must be a weight >= 0 (0: off), got {self.straight!r}")
         if not (isinstance(self.straight_length, (int, float)) and self.straight_length > 0):
@@ -461,20 +468,29 @@ def axis_scales(
         keep = resistance[a : n - b]
         c, e = _qp(keep, total, lo, 1.0, wk[a : max(a, n - b - 1)], near)
         cut = float(resistance[:a].sum() + resistance[n - b :].sum()) * cfg.crop_cost
+        if cfg.crop_edge > 0:  # a cut through something (important on both sides of it) costs more
+            if a > 0:
+                cut += cfg.crop_edge * float(min(resistance[a - 1], resistance[a]))
+            if b > 0:
+                cut += cfg.crop_edge * float(min(resistance[n - b - 1], resistance[n - b]))
         return c, e + cut
 
     a = b = 0
     best_c, best_e = solve(0, 0)
+    best_ab = (0, 0)
+    cur_c, cur_e = best_c, best_e
     max_cut = math.floor(cfg.crop * n + 1e-9)
     while a + b < max_cut and (n - a - b - 1) >= total:
         # the previous solution without the cut cell starts each trial (same optimum, fewer steps)
-        options = [((a + 1, b), best_c[1:]), ((a, b + 1), best_c[:-1])]
+        options = [((a + 1, b), cur_c[1:]), ((a, b + 1), cur_c[:-1])]
         trials = [(solve(*o, near), o) for o, near in options]
         (c, e), o = min(trials, key=lambda t: t[0][1])
-        if e >= best_e - 1e-12:
-            break
-        best_c, best_e, (a, b) = c, e, o
-    return best_c, (a, b), best_e
+        if cfg.crop_edge <= 0 and e >= cur_e - 1e-12:
+            break  # as always without edge costs: stop at the first step that does not help
+        cur_c, cur_e, (a, b) = c, e, o
+        if e < best_e - 1e-12:  # with edge costs, go on past an object and keep the best cut seen
+            best_c, best_e, best_ab = c, e, o
+    return best_c, best_ab, best_e
 
 
 def banded_scales(strips: np.ndarray, ratio: float, cfg: AxisConfig, aspect: float = 1.0) -> np.ndarray:
