@@ -20,6 +20,7 @@ Convention:
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -300,24 +301,59 @@ def _block_solve(q: np.ndarray, free: np.ndarray, groups: int, rhs: np.ndarray) 
     return np.concatenate(xs, 0)
 
 
+def _bound_loop(
+    n: int,
+    lo: float,
+    hi: float,
+    solve: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
+    gradient: Callable[[np.ndarray, np.ndarray], np.ndarray],
+    start: np.ndarray | None = None,
+) -> np.ndarray:
+    """The active-set iteration shared by :func:`_active_set` and :func:`_tridiagonal_active_set`.
+
+    ``solve(fixed, val)`` gives the equality-constrained optimum with the ``fixed`` variables at
+    ``val`` and its multipliers; ``gradient(c, lam)`` the Lagrangian's gradient. Every violated
+    bound is fixed at once, then the bounds whose multipliers have the wrong sign are released,
+    until neither happens. ``start``: a nearby solution whose bounds are tried first.
+    """
+    fixed = np.zeros(n, dtype=bool)
+    val = np.zeros(n)
+    if start is not None and start.shape == (n,):
+        at_lo, at_hi = start <= lo + 1e-12, start >= hi - 1e-12
+        if not (at_lo | at_hi).all():
+            fixed = at_lo | at_hi
+            val[at_lo], val[at_hi] = lo, hi
+    c = np.zeros(n)
+    for _ in range(4 * n):
+        if fixed.all():
+            break
+        c, lam = solve(fixed, val)
+        low, high = ~fixed & (c < lo - 1e-12), ~fixed & (c > hi + 1e-12)
+        if low.any() or high.any():  # fix every violated bound at once
+            fixed |= low | high
+            val[low], val[high] = lo, hi
+            continue
+        mult = gradient(c, lam)  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
+        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
+        if not bad.any():
+            break
+        fixed &= ~bad
+    return np.clip(c, lo, hi)
+
+
 def _active_set(q: np.ndarray, g: np.ndarray, groups: int, b: np.ndarray, lo: float, hi: float) -> np.ndarray:
     """``min 1/2 c'qc + g'c`` s.t. each of ``groups`` consecutive equal groups of ``c`` sums to
     its ``b``, ``lo <= c <= hi``; ``q`` symmetric positive definite, block tridiagonal in the groups.
 
-    An active-set method (the problems are small and strictly convex): every violated bound is
-    fixed at once, then the bounds whose multipliers have the wrong sign are released, until
-    neither happens. Each step eliminates the sums through their Schur complement.
+    An active-set method (:func:`_bound_loop`; the problems are small and strictly convex). Each
+    step eliminates the sums through their Schur complement.
     """
     n = q.shape[0]
     size = n // groups
     member = np.repeat(np.arange(groups), size)
-    fixed = np.zeros(n, dtype=bool)
-    val = np.zeros(n)
-    c = np.zeros(n)
-    for _ in range(4 * n):
+
+    def solve(fixed: np.ndarray, val: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         free = ~fixed
-        if not free.any():
-            break
         gf = member[free]
         live = np.bincount(gf, minlength=groups) > 0  # a group with every member fixed
         ones = (gf[:, None] == np.flatnonzero(live)[None]).astype(np.float64)  # (nf, live)
@@ -330,17 +366,9 @@ def _active_set(q: np.ndarray, g: np.ndarray, groups: int, b: np.ndarray, lo: fl
         c[free] = y - z @ lam_live
         lam = np.zeros(groups)
         lam[live] = lam_live
-        low, high = free & (c < lo - 1e-12), free & (c > hi + 1e-12)
-        if low.any() or high.any():  # fix every violated bound at once
-            fixed |= low | high
-            val[low], val[high] = lo, hi
-            continue
-        mult = q @ c + g + lam[member]  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
-        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
-        if not bad.any():
-            break
-        fixed &= ~bad
-    return np.clip(c, lo, hi)
+        return c, lam
+
+    return _bound_loop(n, lo, hi, solve, lambda c, lam: q @ c + g + lam[member])
 
 
 def _tridiagonal_active_set(
@@ -366,20 +394,8 @@ def _tridiagonal_active_set(
         y[1:] += off * x[:-1]
         return y
 
-    fixed = np.zeros(n, dtype=bool)
-    val = np.zeros(n)
-    if start is not None and start.shape == (n,):
-        at_lo, at_hi = start <= lo + 1e-12, start >= hi - 1e-12
-        fixed = at_lo | at_hi
-        val[at_lo], val[at_hi] = lo, hi
-        if fixed.all():
-            fixed[:] = False
-            val[:] = 0.0
-    c = np.zeros(n)
-    for _ in range(4 * n):
+    def solve(fixed: np.ndarray, val: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         free = np.flatnonzero(~fixed)
-        if not free.size:
-            break
         r = -(g + qmul(np.where(fixed, val, 0.0)))[free]
         ab = np.zeros((2, free.size))
         ab[1] = diag[free]
@@ -390,17 +406,9 @@ def _tridiagonal_active_set(
         lam = (y.sum() - (total - val[fixed].sum())) / z.sum()
         c = val.copy()
         c[free] = y - z * lam
-        low, high = ~fixed & (c < lo - 1e-12), ~fixed & (c > hi + 1e-12)
-        if low.any() or high.any():  # fix every violated bound at once
-            fixed |= low | high
-            val[low], val[high] = lo, hi
-            continue
-        mult = qmul(c) + g + lam  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
-        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
-        if not bad.any():
-            break
-        fixed &= ~bad
-    return np.clip(c, lo, hi)
+        return c, np.array([lam])
+
+    return _bound_loop(n, lo, hi, solve, lambda c, lam: qmul(c) + g + lam[0], start)
 
 
 def _qp(
