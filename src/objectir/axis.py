@@ -760,7 +760,8 @@ def area_prefilter(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
     footprint, the number of input pixels that land in one output pixel there.
 
     A global prefilter uses one scale for the whole image; an axis-aligned warp squeezes some
-    columns 20 times and others not at all, so strongly squeezed columns would alias into streaks.
+    columns several times (up to ``1 / AxisConfig.min_scale``) and others not at all, so strongly
+    squeezed columns would alias into streaks.
     Box (area) averaging with a per-column width, computed from a cumulative sum (constant cost per
     pixel whatever the width); columns that are not reduced are left unchanged.
 
@@ -816,7 +817,7 @@ def axis_resample(image: Tensor, source: Mesh, target: Mesh) -> Tensor:
 
     Each output pixel is the mean of the input over its footprint along each axis (the input
     interval its pixel maps from, at least one pixel wide): box filtering where the warp reduces
-    (a column squeezed 20 times averages 20 input columns instead of aliasing), linear
+    (a column squeezed 3 times averages 3 input columns instead of aliasing), linear
     interpolation where it enlarges. The geometry is that of the per-quad homographies of
     :class:`~objectir.warp.Warper` (for axis-aligned quads they are axis scalings); only the
     filtering differs. Differentiable in the image and in the vertices.
