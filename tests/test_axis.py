@@ -408,6 +408,17 @@ class TestBandedSolver:
             ref = _active_set(q, -2 * m, 1, np.array([total]), lo, hi)
             assert np.allclose(c, ref, atol=1e-9) and c.sum() == pytest.approx(total)
 
+    @pytest.mark.parametrize("wk", [0.0, 0.5])
+    def test_tridiagonal_path_with_one_free_cell(self, wk: float) -> None:
+        """Every cell but one at its bound (a box-only image, small target): one unknown left,
+        which scipy's banded solver does not take; the answer is still the general one's."""
+        m = np.array([0.01, 0.01, 50.0, 0.01, 0.01])
+        c, _ = _qp(m, 2.1, 0.3, 1.0, wk)
+        d = np.diff(np.eye(5), axis=0)
+        q = np.diag(2 * m) + 2 * wk * d.T @ d
+        ref = _active_set(q, -2 * m, 1, np.array([2.1]), 0.3, 1.0)
+        assert np.allclose(c, ref, atol=1e-9) and np.allclose(c, [0.3, 0.3, 0.9, 0.3, 0.3])
+
     def test_active_set_one_group_is_the_qp(self) -> None:
         """One group: the same answer as _qp's single sum."""
         m = np.array([0.1, 0.1, 5.0, 5.0, 0.1])

@@ -401,7 +401,11 @@ def _tridiagonal_active_set(
         ab[1] = diag[free]
         nxt = free[1:] == free[:-1] + 1  # neighbours that are both free stay coupled
         ab[0, 1:] = np.where(nxt, off[np.minimum(free[:-1], n - 2)], 0.0)
-        yz = solveh_banded(ab, np.stack([r, np.ones(free.size)], 1), check_finite=False)
+        rhs = np.stack([r, np.ones(free.size)], 1)
+        if free.size == 1:  # scipy's banded solver needs two unknowns
+            yz = rhs / diag[free][:, None]
+        else:
+            yz = solveh_banded(ab, rhs, check_finite=False)
         y, z = yz[:, 0], yz[:, 1]
         lam = (y.sum() - (total - val[fixed].sum())) / z.sum()
         c = val.copy()
