@@ -402,10 +402,8 @@ def _tridiagonal_active_set(
         nxt = free[1:] == free[:-1] + 1  # neighbours that are both free stay coupled
         ab[0, 1:] = np.where(nxt, off[np.minimum(free[:-1], n - 2)], 0.0)
         rhs = np.stack([r, np.ones(free.size)], 1)
-        if free.size == 1:  # scipy's banded solver needs two unknowns
-            yz = rhs / diag[free][:, None]
-        else:
-            yz = solveh_banded(ab, rhs, check_finite=False)
+        # scipy's banded solver needs two unknowns: one is a division
+        yz = rhs / diag[free][:, None] if free.size == 1 else solveh_banded(ab, rhs, check_finite=False)
         y, z = yz[:, 0], yz[:, 1]
         lam = (y.sum() - (total - val[fixed].sum())) / z.sum()
         c = val.copy()
