@@ -13,11 +13,13 @@ from hypothesis import strategies as st
 
 from objectir._checks import ShapeError
 from objectir.losses import (
+    AxisLoss,
     BoundaryLoss,
     FoldLoss,
     GeometricLoss,
     ObjectIRLoss,
     ObjectLoss,
+    axis_loss,
     boundary_loss,
     edge_weights,
     fold_loss,
@@ -960,3 +962,78 @@ class TestFoldLossModule:
             FoldLoss(reduction="max")
         with pytest.raises(ValueError, match="min_area"):
             FoldLoss(min_area=-1.0)
+
+
+def _columns(h: int, w: int, widths: list[float], rows: list[float] | None = None, grid=(4, 4)) -> Mesh:
+    """An axis-aligned mesh on (h, w): the given column widths (and row heights), summing to w (h)."""
+    xs = torch.cat([torch.zeros(1), torch.tensor(widths).cumsum(0)])
+    ys = (
+        torch.cat([torch.zeros(1), torch.tensor(rows).cumsum(0)])
+        if rows
+        else torch.linspace(0, h, grid[0] + 1)
+    )
+    gy, gx = torch.meshgrid(ys, xs, indexing="ij")
+    return Mesh(torch.stack([gx, gy], -1)[None], (h, w))
+
+
+class TestAxisLoss:
+    def test_plain_scaling_and_axis_aligned_meshes_are_zero(self):
+        """Plain scaling, per-column widths (rows kept) and two-axis per-column/per-row sizes cost 0."""
+        src = Mesh.rigid(32, 40, (4, 4))
+        assert axis_loss(src, Mesh.rigid(32, 20, (4, 4))).item() == 0.0
+        assert axis_loss(src, _columns(32, 20, [10.0, 2.0, 2.0, 6.0])).item() == pytest.approx(0, abs=1e-10)
+        both = _columns(16, 20, [10.0, 2.0, 2.0, 6.0], [2.0, 6.0, 6.0, 2.0])
+        assert axis_loss(src, both).item() == pytest.approx(0, abs=1e-10)
+
+    def test_vertical_stretch_in_a_width_change_costs(self):
+        """Rows that change height in a width change pay log(ratio)^2 per vertical edge."""
+        src = Mesh.rigid(32, 40, (4, 4))
+        tall = _columns(32, 20, [5.0] * 4, [4.0, 12.0, 12.0, 4.0])
+        expect = 5 * 2 * (math.log(0.5) ** 2 + math.log(1.5) ** 2)  # 5 vertical lines, 2 rows each
+        assert axis_loss(src, tall).item() == pytest.approx(expect, rel=1e-5)
+        assert axis_loss(src, tall, reduction="mean").item() == pytest.approx(expect / 20, rel=1e-5)
+        # a height change: the same on columns
+        wide = _columns(16, 40, [4.0, 16.0, 16.0, 4.0], [4.0] * 4)
+        assert axis_loss(src, wide).item() == pytest.approx(
+            5 * 2 * (math.log(0.4) ** 2 + math.log(1.6) ** 2), rel=1e-5
+        )
+
+    def test_bent_lines_cost_and_straight_weighs_them(self):
+        src = Mesh.rigid(32, 32, (4, 4))
+        motion = torch.zeros(1, 5, 5, 2)
+        motion[0, 2, 2, 0] = 2.0  # the centre vertex moves right: its vertical line bends
+        bent = Mesh.rigid(32, 16, (4, 4)).deform(motion)
+        a = axis_loss(src, bent, straight=0.0).item()
+        b = axis_loss(src, bent).item()
+        c = axis_loss(src, bent, straight=2.0).item()
+        assert a == 0.0 and b > 0 and c == pytest.approx(2 * b)
+
+    def test_batch_none_module_and_gradient(self):
+        src = Mesh.rigid(32, 40, (4, 4), batch=2)
+        motion = torch.zeros(2, 5, 5, 2)
+        motion[1, 1:4, 1, 1] = 3.0
+        motion.requires_grad_(True)
+        out = Mesh.rigid(32, 20, (4, 4), batch=2).deform(motion)
+        per = axis_loss(src, out, reduction="none")
+        assert per.shape == (2,) and per[0].item() == 0.0 and per[1].item() > 0
+        assert torch.equal(AxisLoss()(src, out), axis_loss(src, out))
+        assert "straight=1.0" in repr(AxisLoss())
+        per.sum().backward()
+        assert motion.grad is not None and motion.grad[1].abs().sum() > 0 and motion.grad[0].abs().sum() == 0
+
+    @pytest.mark.parametrize(
+        ("kwargs", "exc", "match"),
+        [
+            ({"mesh_out": "x"}, TypeError, "mesh_out"),
+            ({"mesh_out": Mesh.rigid(32, 20, (2, 4))}, ValueError, "same grid"),
+            ({"straight": -1.0}, ValueError, "straight"),
+            ({"reduction": "max"}, ValueError, "reduction"),
+        ],
+    )
+    def test_bad_inputs(self, kwargs, exc, match):
+        args = {"mesh_in": Mesh.rigid(32, 40, (4, 4)), "mesh_out": Mesh.rigid(32, 20, (4, 4))}
+        args.update(kwargs)
+        with pytest.raises(exc, match=match):
+            axis_loss(**args)
+        with pytest.raises(ValueError, match="straight"):
+            AxisLoss(straight=-1)

@@ -14,11 +14,13 @@ from importlib.metadata import PackageNotFoundError, version
 from ._checks import ShapeError, as_boxes
 from ._convert import ImageSpec, from_tensor, to_tensor
 from .losses import (
+    AxisLoss,
     BoundaryLoss,
     FoldLoss,
     GeometricLoss,
     ObjectIRLoss,
     ObjectLoss,
+    axis_loss,
     boundary_loss,
     edge_weights,
     fold_loss,
@@ -37,6 +39,7 @@ except PackageNotFoundError:  # pragma: no cover - running from a source tree
     __version__ = "0.0.0"
 
 __all__ = [
+    "AxisLoss",
     "BoundaryLoss",
     "FoldLoss",
     "GeometricLoss",
@@ -51,6 +54,7 @@ __all__ = [
     "Warper",
     "__version__",
     "as_boxes",
+    "axis_loss",
     "boundary_loss",
     "distortion_error",
     "edge_weights",

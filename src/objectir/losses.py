@@ -11,11 +11,14 @@
 Each has a module face (:class:`ObjectLoss`, :class:`GeometricLoss`, :class:`BoundaryLoss`) that
 stores the options and calls the function, and :class:`ObjectIRLoss` combines the three.
 
-Beside the paper's losses, :func:`fold_loss` (:class:`FoldLoss`) penalises folded or flattened
-quads. The paper needs none (its network's smooth output rarely folds, and the retargeter repairs
-folds afterwards), but a mesh optimised directly, vertex by vertex, can fold: add
-``lambda_f * fold_loss(mesh_out)`` to the objective when you optimise meshes yourself (the
-per-image solver uses a barrier of the same form internally).
+Beside the paper's losses, :func:`axis_loss` (:class:`AxisLoss`) is the objective that blind
+raters preferred and ``retarget()``'s default follows: the axis that changes less keeps its scale
+(rows keep their height in a width change) and grid lines stay straight. :func:`fold_loss`
+(:class:`FoldLoss`) penalises folded or flattened quads. The paper needs none (its network's
+smooth output rarely folds, and the retargeter repairs folds afterwards), but a mesh optimised
+directly, vertex by vertex, can fold: add ``lambda_f * fold_loss(mesh_out)`` to the objective
+when you optimise meshes yourself (the per-image solver uses a barrier of the same form
+internally).
 
 Convention:
     - images ``(B, C, H, W)`` floating in [0, 1]; an image of size ``(h, w)`` spans
@@ -57,11 +60,13 @@ from .mesh import Mesh, signed_quad_areas
 from .warp import map_boxes, warp_image
 
 __all__ = [
+    "AxisLoss",
     "BoundaryLoss",
     "FoldLoss",
     "GeometricLoss",
     "ObjectIRLoss",
     "ObjectLoss",
+    "axis_loss",
     "boundary_loss",
     "edge_weights",
     "fold_loss",
@@ -591,6 +596,86 @@ def boundary_loss(mesh_out: Mesh, *, reduction: str = "sum") -> Tensor:
     return per.mean()
 
 
+# ---------------------------------------------------------------------------- axis loss
+def axis_loss(mesh_in: Mesh, mesh_out: Mesh, *, straight: float = 1.0, reduction: str = "sum") -> Tensor:
+    """Axis-aligned loss (not in the paper): keep the kept axis, keep grid lines straight.
+
+    The objective of ``retarget()``'s default (:mod:`objectir.axis`), as a loss on a mesh pair.
+    Blind raters rejected meshes that shrink an object and fill the freed height by stretching
+    the sky or road vertically; the paper's losses allow exactly that. Two terms, per image:
+
+    - *kept axis*: along an axis whose length does not change (the height, for a width
+      change), every mesh edge pays ``log(l_out / l_in) ** 2``, ``l`` its length along that
+      axis: rows keep their height (columns their width in a height change). A two-axis change
+      keeps neither axis, and only the straight lines count;
+    - *straight lines*: every grid line pays the variance of its vertices' cross coordinate (x
+      along a vertical line, y along a horizontal one), in output cells squared, times
+      ``straight``.
+
+    Both are 0 for plain scaling and for any axis-aligned mesh (per-column widths and per-row
+    heights, as :func:`objectir.axis.solve_axis_mesh` makes) that keeps the kept axis.
+
+    Convention:
+        ``mesh_in`` on the input image, ``mesh_out`` on the output image, same grid; for an
+        enlargement pass the reduction pair, as for the paper's losses.
+
+    Args:
+        mesh_in: the input mesh (rigid for a reduction).
+        mesh_out: the output mesh.
+        straight: weight of the straight-line term (a number >= 0).
+        reduction: ``"sum"`` (per image the sum of its terms, then the batch mean), ``"mean"``
+            (each term divided by its count, then the batch mean) or ``"none"`` (the ``(B,)``
+            per-image sums).
+
+    Returns:
+        A scalar tensor, or ``(B,)`` for ``reduction="none"``.
+
+    Raises:
+        TypeError: a mesh that is not a ``Mesh``.
+        ValueError: meshes of different grids or batches, a negative ``straight``, bad ``reduction``.
+
+    Example:
+        >>> src, tgt = Mesh.rigid(32, 32, (4, 4)), Mesh.rigid(32, 16, (4, 4))
+        >>> axis_loss(src, tgt).item()  # plain scaling to half the width
+        0.0
+        >>> motion = torch.zeros(1, 5, 5, 2)
+        >>> motion[0, 1:4, 2, 1] = 4.0  # the middle column's inner vertices move down half a cell
+        >>> round(axis_loss(src, tgt.deform(motion)).item(), 3)
+        0.765
+    """
+    _check_mesh(mesh_in, "mesh_in")
+    _check_mesh(mesh_out, "mesh_out")
+    if mesh_in.grid != mesh_out.grid or mesh_in.vertices.shape[0] != mesh_out.vertices.shape[0]:
+        raise ValueError(
+            f"mesh_in and mesh_out must have the same grid and batch, got {mesh_in.grid} x "
+            f"{mesh_in.vertices.shape[0]} and {mesh_out.grid} x {mesh_out.vertices.shape[0]}"
+        )
+    straight = float(straight)
+    if not straight >= 0:
+        raise ValueError(f"straight must be a number >= 0, got {straight}")
+    reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
+    (h, w), (h2, w2) = mesh_in.size, mesh_out.size
+    u, v = mesh_in.grid
+    p, q = mesh_in.vertices, mesh_out.vertices.to(mesh_in.vertices.dtype)
+    terms = []
+    if h2 == h:  # vertical edges keep their length
+        d_in, d_out = p[:, 1:, :, 1] - p[:, :-1, :, 1], q[:, 1:, :, 1] - q[:, :-1, :, 1]
+        terms.append((d_out.clamp(min=1e-6) / d_in.clamp(min=1e-6)).log().square().flatten(1))
+    if w2 == w:  # horizontal edges keep their length
+        d_in, d_out = p[:, :, 1:, 0] - p[:, :, :-1, 0], q[:, :, 1:, 0] - q[:, :, :-1, 0]
+        terms.append((d_out.clamp(min=1e-6) / d_in.clamp(min=1e-6)).log().square().flatten(1))
+    kept = torch.cat(terms, 1) if terms else p.new_zeros(p.shape[0], 1)
+    cw, ch = w2 / v, h2 / u
+    lines_x = q[..., 0].var(dim=1, unbiased=False) / cw**2  # (B, V+1): each vertical line
+    lines_y = q[..., 1].var(dim=2, unbiased=False) / ch**2  # (B, U+1): each horizontal line
+    lines = torch.cat([lines_x, lines_y], 1)
+    if reduction == "mean":
+        per = kept.mean(1) + straight * lines.mean(1)
+    else:
+        per = kept.sum(1) + straight * lines.sum(1)
+    return per if reduction == "none" else per.mean()
+
+
 # ---------------------------------------------------------------------------- fold penalty
 def fold_loss(mesh: Mesh, *, min_area: float = 0.05, reduction: str = "sum") -> Tensor:
     """Fold penalty (not in the paper): every quad of ``mesh`` should stay convex and unflipped.
@@ -744,6 +829,33 @@ class BoundaryLoss(nn.Module):
 
     def extra_repr(self) -> str:
         return f"reduction={self.reduction!r}"
+
+
+class AxisLoss(nn.Module):
+    """Module face of :func:`axis_loss` (not in the paper); stores ``straight`` and ``reduction``.
+
+    Args:
+        straight: weight of the straight-line term.
+        reduction: ``"sum"``, ``"mean"`` or ``"none"``.
+
+    Example:
+        >>> AxisLoss()(Mesh.rigid(16, 16, grid=(4, 4)), Mesh.rigid(16, 8, grid=(4, 4))).item()
+        0.0
+    """
+
+    def __init__(self, straight: float = 1.0, reduction: str = "sum") -> None:
+        super().__init__()
+        straight = float(straight)
+        if not straight >= 0:
+            raise ValueError(f"straight must be a number >= 0, got {straight}")
+        self.straight = straight
+        self.reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
+
+    def forward(self, mesh_in: Mesh, mesh_out: Mesh) -> Tensor:
+        return axis_loss(mesh_in, mesh_out, straight=self.straight, reduction=self.reduction)
+
+    def extra_repr(self) -> str:
+        return f"straight={self.straight}, reduction={self.reduction!r}"
 
 
 class FoldLoss(nn.Module):
