@@ -243,6 +243,37 @@ class TestObjectIRSmall:
             motion = ObjectIRSmall()(torch.rand(2, 3, 60, 80), (60, 40))
         assert float(motion.abs().max()) < 1e-5
 
+    @pytest.mark.parametrize("out", [(60, 40), (60, 130), (30, 80)])
+    def test_axis_prior_keeps_the_kept_axis(self, out: tuple[int, int]) -> None:
+        """prior="axis": whatever the weights, an axis whose length does not change keeps every
+        edge (rows keep their height in a width change; the paper's prior moves them), and the
+        untrained net keeps the box's input width where it fits."""
+        net = ObjectIRSmall(grid=(4, 4), prior="axis")
+        for p in net.parameters():
+            nn.init.normal_(p, std=0.05)
+        box = torch.tensor([[[20.0, 10.0, 40.0, 50.0]]])  # exactly the second column of cells
+        with torch.no_grad():
+            motion = net(torch.rand(1, 3, 60, 80), out, box)
+        if out[0] == 60:
+            assert motion[..., 1].abs().max() == 0
+        if out[1] == 80:
+            assert motion[..., 0].abs().max() == 0
+        with torch.no_grad():
+            img = torch.rand(1, 3, 60, 80)
+            axis = ObjectIRSmall(grid=(4, 4), prior="axis")(img, (60, 40), box)
+            paper = ObjectIRSmall(grid=(4, 4), prior="paper")(img, (60, 40), box)
+        # its output width (cells of 10 px) stays 20 px; the paper's prior moves rows instead
+        assert abs(10 + float(axis[0, 2, 2, 0] - axis[0, 2, 1, 0]) - 20) < 1.0
+        assert axis[..., 1].abs().max() == 0 < paper[..., 1].abs().max()
+
+    def test_prior_is_checked_and_round_trips(self) -> None:
+        with pytest.raises(ValueError, match="prior"):
+            ObjectIRSmall(prior="seams")
+        net = ObjectIRSmall(grid=(4, 4), prior="axis")
+        assert build_model("objectir_small", **net.config()).prior == "axis"
+        assert ObjectIRSmall().prior == "paper"
+        assert "prior" not in ObjectIRSmall(grid=(4, 4)).config()  # files written before the option load
+
     def test_spring_lengths_closed_form(self) -> None:
         """Stiff objects keep their rest length; soft edges share the rest of the span equally."""
         from objectir.models.small import spring_lengths
@@ -357,9 +388,12 @@ class TestWeightsFiles:
             load_model(str(tmp_path / "w.pt"))
 
     def test_old_file_without_sidecar_warns(self, tmp_path) -> None:
-        """A file with neither sidecar nor digest loads with a warning that it is unchecked."""
+        """A file with neither sidecar nor digest (as written before the digest existed) loads with a
+        warning that it is unchecked."""
+        data = torch.load(DEFAULT.path, weights_only=True)
+        data.pop("state_sha256", None)
         p = tmp_path / "old.pt"
-        p.write_bytes(DEFAULT.path.read_bytes())
+        torch.save(data, p)
         with pytest.warns(UserWarning, match="integrity"):
             load_model(str(p))
 

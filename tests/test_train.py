@@ -13,7 +13,10 @@ import pytest
 import torch
 from PIL import Image
 
+from objectir.axis import AxisConfig, solve_axis_mesh
 from objectir.cli import main as cli_main
+from objectir.losses import axis_loss
+from objectir.mesh import Mesh
 from objectir.models import load_checkpoint, load_model
 from objectir.solver import SolverConfig, solve_mesh
 from objectir.train import (
@@ -22,6 +25,7 @@ from objectir.train import (
     SyntheticScenes,
     TrainConfig,
     TrainingSamples,
+    axis_target,
     collate,
     filter_boxes,
     random_boxes,
@@ -44,6 +48,13 @@ def _tiny_folder(root: Path, n: int = 4, size: tuple[int, int] = (40, 56)) -> Pa
         table[f"img{i}.png"] = boxes.tolist()
     (root / "boxes.json").write_text(json.dumps(table))
     return root
+
+
+def load_model_from_run(path: Path):
+    """The network of a training checkpoint, in eval mode."""
+    from objectir.train.loop import _model_from_checkpoint
+
+    return _model_from_checkpoint(load_checkpoint(path)).eval()
 
 
 def _cfg(tmp: Path, **kw) -> TrainConfig:
@@ -154,6 +165,69 @@ class TestDatasets:
         torch.testing.assert_close(t, expect, atol=1e-4, rtol=0)
 
 
+class TestAxisTarget:
+    @pytest.mark.parametrize("out_size", [(40, 30), (40, 90), (25, 60), (30, 45)])
+    def test_is_the_axis_mesh_on_the_grid(self, out_size: tuple[int, int]) -> None:
+        """Every grid vertex goes where the axis method's column (row) map sends it; an
+        enlargement is the inverse map at the rigid output vertices, scaled to the output."""
+        boxes = torch.tensor([[5.0, 5.0, 25.0, 30.0], [30.0, 10.0, 50.0, 35.0]])
+        h2, w2 = out_size
+        t = axis_target(boxes, (40, 60), out_size, (4, 4))
+        src, tgt, _ = solve_axis_mesh(
+            torch.zeros(1, 1, 40, 60), boxes.double(), out_size, AxisConfig(crop=0.0)
+        )
+        sx, tx = src.vertices[0, 0, :, 0].numpy(), tgt.vertices[0, 0, :, 0].numpy()
+        sy, ty = src.vertices[0, :, 0, 1].numpy(), tgt.vertices[0, :, 0, 1].numpy()
+        gx, gy = np.linspace(0, w2, 5), np.linspace(0, h2, 5)
+        if h2 * w2 > 40 * 60:
+            px, py = np.interp(gx, tx, sx) * w2 / 60, np.interp(gy, ty, sy) * h2 / 40
+        else:
+            px, py = np.interp(np.linspace(0, 60, 5), sx, tx), np.interp(np.linspace(0, 40, 5), sy, ty)
+        m_f = Mesh.rigid(h2, w2, (4, 4)).deform(t[None] * torch.tensor([w2 / 4, h2 / 4]))
+        np.testing.assert_allclose(m_f.vertices[0, 2, :, 0].numpy(), px, atol=1e-4)
+        np.testing.assert_allclose(m_f.vertices[0, :, 2, 1].numpy(), py, atol=1e-4)
+        rigid_in = Mesh.rigid(40, 60, (4, 4))
+        pair = (m_f.scale_to(40, 60), Mesh.rigid(h2, w2, (4, 4))) if h2 * w2 > 2400 else (rigid_in, m_f)
+        assert axis_loss(*pair).item() < 1e-10  # the target keeps the kept axis, lines straight
+
+    def test_no_boxes_is_plain_scaling_and_boxes_keep_their_width(self) -> None:
+        assert axis_target(torch.zeros(0, 4), (40, 60), (40, 30), (4, 4)).abs().max() < 1e-6
+        t = axis_target(torch.tensor([[0.0, 0.0, 15.0, 40.0]]), (40, 60), (40, 30), (4, 4))
+        # the box (the first 15 px, a quarter) keeps (nearly) its 15 px: 2 output cells of 7.5 px
+        assert t[0, 1, 0].item() + 1 == pytest.approx(2.0, abs=0.05)
+        assert t[..., 1].abs().max() == 0  # rows keep their height
+
+    def test_samples_carry_the_chosen_target(self) -> None:
+        ds = TrainingSamples([SyntheticScenes(4)], grid=(4, 4), distill=True, distill_target="axis")
+        s = ds[(0, 1, 30, 40, 30, 20, 1)]
+        torch.testing.assert_close(s["target"], axis_target(s["boxes"], (30, 40), (30, 20), (4, 4)))
+        with pytest.raises(ValueError, match="distill_target"):
+            TrainingSamples([SyntheticScenes(4)], distill_target="seams")
+        with pytest.raises(ValueError, match="distill_target"):
+            TrainConfig(distill_target="seams")
+
+    @pytest.mark.slow
+    def test_axis_recipe_trains_and_keeps_rows(self, tmp_path) -> None:
+        """A few steps of the shipped recipe (axis prior, axis target, axis loss) run; the trained
+        network keeps every row's height in a width change and its loss falls."""
+        cfg = _cfg(
+            tmp_path,
+            model={"prior": "axis"},
+            distill=1.0,
+            distill_target="axis",
+            axis_weight=1.0,
+            paper_weight=0.0,
+            max_steps=20,
+        )
+        summary = train(cfg)
+        assert np.mean(summary["last_losses"]) < np.mean(summary["first_losses"])
+        net = load_model_from_run(tmp_path / "run" / "last.pt")
+        boxes = torch.tensor([[[4.0, 4.0, 20.0, 28.0]]])
+        with torch.no_grad():
+            motion = net(torch.rand(1, 3, 32, 48), (32, 24), boxes)
+        assert motion[..., 1].abs().max() == 0
+
+
 class TestTrainLoop:
     @pytest.mark.slow
     def test_twenty_steps_loss_falls(self, tmp_path) -> None:
@@ -253,6 +327,13 @@ class TestCli:
         assert err.startswith("objectir train:") and "--resume auto" in err and "--force" in err
         assert (tmp_path / "run" / "last.pt").read_bytes() == before
         assert cli_main([*args, "--force"]) == 0
+
+    def test_prior_needs_the_small_network(self, tmp_path, capsys) -> None:
+        """--prior is an option of objectir_small: with objectir_net it exits 2 and says so."""
+        rc = cli_main(
+            ["train", "--arch", "objectir_net", "--prior", "axis", "--synthetic", "2", "--out", str(tmp_path)]
+        )
+        assert rc == 2 and "--prior" in capsys.readouterr().err
 
     def test_export_missing_file(self, tmp_path, capsys) -> None:
         """Exporting a missing checkpoint fails with exit code 2 and a message."""

@@ -44,6 +44,10 @@ __all__ = [
 ]
 
 
+#: Rest-length priors of :class:`ObjectIRSmall` (see :func:`object_rest_lengths`).
+PRIORS = ("paper", "axis")
+
+
 class ObjectIRSmall(MeshNet):
     """The small mesh network (about 1.03 M parameters, 4.1 MB in float32).
 
@@ -58,7 +62,14 @@ class ObjectIRSmall(MeshNet):
         widths: channels of the three stages (two convolutions each).
         hidden: width of the regressor's hidden layer.
         passes: rescaling passes of the spring layer (objects squeezed along one axis are
-            rescaled along both, see :meth:`predict`).
+            rescaled along both, see :meth:`predict`); only with ``prior="paper"``.
+        prior: the rest length of object edges the corrections start from
+            (:func:`object_rest_lengths`): ``"paper"``, the paper's uniform scale
+            ``s = sqrt(rh rw)`` (objects shrink along both axes); ``"axis"``, the axis-aligned
+            objective of ``retarget()``'s default (objects keep their input size where they fit
+            and are squeezed along the changed axis where they do not; an axis whose length
+            does not change keeps every edge's length exactly, so rows keep their height in a
+            width change).
 
     Example:
         >>> net = ObjectIRSmall()
@@ -84,8 +95,12 @@ class ObjectIRSmall(MeshNet):
         hidden: int = 256,
         passes: int = 3,
         enlargement: str = "inverse",
+        prior: str = "paper",
     ) -> None:
         super().__init__(grid, input_size=input_size, inputs=inputs, enlargement=enlargement)
+        if prior not in PRIORS:
+            raise ValueError(f"prior must be one of {list(PRIORS)}, got {prior!r}")
+        self.prior = prior
         if not ({"boxes", "image"} & set(self.inputs)):
             raise ValueError(f"ObjectIRSmall needs 'boxes' or 'image' among its inputs, got {inputs!r}")
         self.widths = tuple(int(c) for c in widths)
@@ -147,6 +162,8 @@ class ObjectIRSmall(MeshNet):
     def config(self) -> dict[str, Any]:
         cfg = super().config()
         cfg.update(widths=list(self.widths), hidden=self.hidden, passes=self.passes)
+        if self.prior != "paper":  # weights files written before the option load unchanged
+            cfg["prior"] = self.prior
         return cfg
 
     def predict(self, x: Tensor, boxes: Tensor, valid: Tensor, cond: Tensor) -> Tensor:
@@ -172,7 +189,11 @@ class ObjectIRSmall(MeshNet):
             cov_x, cov_y = grid_edge_coverage(boxes.to(dt), valid, self.grid)
         else:
             cov_x, cov_y = boxes.new_zeros(b, u + 1, v).to(dt), boxes.new_zeros(b, u, v + 1).to(dt)
-        rest_x, rest_y = object_rest_lengths(cond.to(dt))
+        rest_x, rest_y = object_rest_lengths(cond.to(dt), self.prior)
+        if self.prior == "axis":
+            # an axis whose length does not change keeps every edge's length: no correction there
+            shift_x = shift_x * (cond[:, 2].abs() > 1e-6).to(dt)[:, None, None]
+            shift_y = shift_y * (cond[:, 1].abs() > 1e-6).to(dt)[:, None, None]
         # stiffness prior: the object coverage of each column (row) of edges, as the solver's
         # straight grid lines pool it, plus a small background stiffness; the net corrects it
         bg = self.background.exp()
@@ -181,7 +202,7 @@ class ObjectIRSmall(MeshNet):
         tx, ty = rest_x[:, None, None] * shift_x.exp(), rest_y[:, None, None] * shift_y.exp()
         kx, ky = stiff_x.clamp(-30, 30).exp(), stiff_y.clamp(-30, 30).exp()
         f = torch.ones_like(rest_x)[:, None, None]
-        for _ in range(self.passes):
+        for _ in range(self.passes if self.prior == "paper" else 0):
             lx = spring_lengths(stiff_x, tx * f, float(v), -1)
             ly = spring_lengths(stiff_y, ty * f, float(u), -2)
             # where the objects could not keep their rest length along one axis (squeezed or
@@ -237,19 +258,33 @@ def grid_edge_coverage(boxes: Tensor, valid: Tensor, grid: tuple[int, int]) -> t
     return cov_x, cov_y
 
 
-def object_rest_lengths(cond: Tensor) -> tuple[Tensor, Tensor]:
-    """Rest lengths (output cells) of object edges along x and y: one uniform scale for both axes.
+def object_rest_lengths(cond: Tensor, prior: str = "paper") -> tuple[Tensor, Tensor]:
+    """Rest lengths (output cells) of object edges along x and y, for the forward deformation.
 
-    Objects keep the paper's scale ``s = sqrt(rh rw)``: an input edge of ``1 / rw`` output
-    cells becomes ``s / rw`` (``s / rh`` vertically), for the forward deformation.
+    ``prior="paper"``: objects keep the paper's scale ``s = sqrt(rh rw)``, one uniform scale for
+    both axes: an input edge of ``1 / rw`` output cells becomes ``s / rw`` (``s / rh``
+    vertically). ``prior="axis"``: objects keep their input size, ``1 / rw`` and ``1 / rh``
+    (the axis-aligned objective: nothing shrinks along an axis that does not change).
 
     Args:
         cond: ``(B, 3)`` ``(log(w / h), log(h' / h), log(w' / w))``.
+        prior: ``"paper"`` or ``"axis"``.
 
     Returns:
         ``(rest_x, rest_y)``, each ``(B,)``.
+
+    Example:
+        >>> cond = torch.tensor([[0.0, 0.0, math.log(0.5)]])  # half the width
+        >>> [round(float(t), 4) for t in object_rest_lengths(cond)]
+        [1.4142, 0.7071]
+        >>> [round(float(t), 4) for t in object_rest_lengths(cond, "axis")]
+        [2.0, 1.0]
     """
     rh, rw = cond[:, 1].exp(), cond[:, 2].exp()
+    if prior == "axis":
+        return 1 / rw, 1 / rh
+    if prior != "paper":
+        raise ValueError(f"prior must be one of {list(PRIORS)}, got {prior!r}")
     s = (rh * rw).sqrt()
     return s / rw, s / rh
 

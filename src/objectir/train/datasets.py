@@ -32,7 +32,7 @@ import math
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import torch
@@ -44,6 +44,9 @@ from .._io import write_text
 from ..mesh import Mesh, uses_inverse_deformation
 from ..solver import SolverConfig, solve_mesh
 
+if TYPE_CHECKING:
+    from ..axis import AxisConfig
+
 __all__ = [
     "IMAGE_SUFFIXES",
     "BatchSpec",
@@ -54,11 +57,16 @@ __all__ = [
     "StepBatches",
     "SyntheticScenes",
     "TrainingSamples",
+    "axis_target",
     "collate",
     "filter_boxes",
     "random_boxes",
     "solver_target",
 ]
+
+#: Distillation targets of :class:`TrainingSamples`: the Object-IR solver's least-squares mesh
+#: (:func:`solver_target`) or the axis-aligned method's (:func:`axis_target`).
+DISTILL_TARGETS = ("solver", "axis")
 
 _MAX_SIDE = 640  # photos are kept in memory at most this large
 
@@ -506,6 +514,54 @@ def solver_target(
     return motion.float()
 
 
+def axis_target(
+    boxes: Tensor,
+    in_size: tuple[int, int],
+    out_size: tuple[int, int],
+    grid: tuple[int, int],
+    cfg: AxisConfig | None = None,
+) -> Tensor:
+    """The distillation target of the new objective: the axis-aligned method's mesh from boxes.
+
+    :func:`objectir.axis.solve_axis_mesh` on a flat image (the boxes are all it sees, as the
+    network), with ``cfg`` (default ``AxisConfig(crop=0)``: the network's mesh always covers the
+    whole input, so no crop), resampled onto the ``grid`` mesh: every vertical grid line of the
+    input goes where the method's piecewise-linear column map sends it, rows keep their height
+    in a width change (columns in a height change), and grid lines stay straight. For a
+    reduction the target mesh; for an enlargement the inverse deformation (the source positions
+    of the rigid output vertices, scaled to ``out_size``), as :func:`solver_target`. Returned
+    as the ``(U+1, V+1, 2)`` motion from ``Mesh.rigid(*out_size, grid)`` in cell units.
+
+    Example:
+        >>> t = axis_target(torch.tensor([[0.0, 0.0, 16.0, 32.0]]), (32, 32), (32, 24), (4, 4))
+        >>> t.shape, t[..., 1].abs().max().item() == 0.0  # rows keep their height
+        (torch.Size([5, 5, 2]), True)
+        >>> round(float(t[0, 2, 0]) + 2, 1)  # the box (left half) keeps its width, 2.67 cells (scaling: 2)
+        2.7
+    """
+    from ..axis import AxisConfig, solve_axis_mesh
+
+    h, w = in_size
+    h2, w2 = out_size
+    cfg = cfg or AxisConfig(crop=0.0)
+    img = torch.zeros(1, 1, 1, 1, dtype=torch.float64).expand(1, 1, h, w)
+    src, tgt, _ = solve_axis_mesh(img, boxes.to(torch.float64).reshape(-1, 4), out_size, cfg)
+    sv, tv = src.vertices[0].numpy(), tgt.vertices[0].numpy()
+    sx, tx, sy, ty = sv[0, :, 0], tv[0, :, 0], sv[:, 0, 1], tv[:, 0, 1]
+    u, v = grid
+    gx, gy = np.linspace(0.0, w2, v + 1), np.linspace(0.0, h2, u + 1)
+    if uses_inverse_deformation((h, w), (h2, w2)):
+        px = np.interp(gx, tx, sx) * (w2 / w)
+        py = np.interp(gy, ty, sy) * (h2 / h)
+    else:
+        px = np.interp(np.linspace(0.0, w, v + 1), sx, tx)
+        py = np.interp(np.linspace(0.0, h, u + 1), sy, ty)
+    mx = (px - gx) / (w2 / v)
+    my = (py - gy) / (h2 / u)
+    motion = np.stack(np.broadcast_arrays(mx[None, :], my[:, None]), -1)
+    return torch.as_tensor(motion, dtype=torch.float32)
+
+
 # ---------------------------------------------------------------------------- sampling
 @dataclass(frozen=True)
 class BatchSpec:
@@ -622,7 +678,9 @@ class TrainingSamples(torch.utils.data.Dataset):  # type: ignore[type-arg]
     Args:
         sources: the :class:`BoxSource` list.
         grid: mesh grid (for the targets).
-        distill: compute :func:`solver_target` for every sample.
+        distill: compute a distillation target for every sample.
+        distill_target: ``"solver"`` (:func:`solver_target`, the Object-IR solver's mesh) or
+            ``"axis"`` (:func:`axis_target`, the axis-aligned method's mesh).
         crop: range of the crop's area fraction (``(1, 1)``: whole images).
         box_area: kept box areas, fractions of the image (the paper: at most 0.5 for COCO).
         max_boxes: most boxes per sample.
@@ -635,6 +693,7 @@ class TrainingSamples(torch.utils.data.Dataset):  # type: ignore[type-arg]
         *,
         grid: tuple[int, int] = (8, 8),
         distill: bool = False,
+        distill_target: str = "solver",
         crop: tuple[float, float] = (0.6, 1.0),
         box_area: tuple[float, float] = (0.01, 0.9),
         max_boxes: int = 8,
@@ -644,7 +703,10 @@ class TrainingSamples(torch.utils.data.Dataset):  # type: ignore[type-arg]
             raise ValueError("give at least one data source (COCO, a folder, skimage or synthetic scenes)")
         self.sources = list(sources)
         self.grid = grid
+        if distill_target not in DISTILL_TARGETS:
+            raise ValueError(f"distill_target must be one of {list(DISTILL_TARGETS)}, got {distill_target!r}")
         self.distill = distill
+        self.distill_target = distill_target
         self.crop = crop
         self.box_area = box_area
         self.max_boxes = max_boxes
@@ -676,7 +738,8 @@ class TrainingSamples(torch.utils.data.Dataset):  # type: ignore[type-arg]
         bt = torch.from_numpy(boxes).float().reshape(-1, 4)
         out: dict[str, Any] = {"image": img, "boxes": bt, "out_size": (h2, w2)}
         if self.distill:
-            out["target"] = solver_target(bt, (h, w), (h2, w2), self.grid)
+            target = axis_target if self.distill_target == "axis" else solver_target
+            out["target"] = target(bt, (h, w), (h2, w2), self.grid)
         return out
 
     def _crop_resize(

@@ -39,11 +39,12 @@ import torch
 from torch import Tensor, nn
 
 from .._io import atomic_write, check_writable, save_torch, write_text
-from ..losses import ObjectIRLoss, boundary_loss
+from ..losses import ObjectIRLoss, axis_loss, boundary_loss
 from ..mesh import Mesh, uses_inverse_deformation
 from ..models import MeshNet, build_model, load_checkpoint, save_weights
 from ..warp import map_boxes
 from .datasets import (
+    DISTILL_TARGETS,
     BoxSource,
     CocoBoxes,
     ImageFolderBoxes,
@@ -98,6 +99,12 @@ class TrainConfig:
         lambda_o, lambda_g, lambda_b: the paper's loss weights.
         paper_weight: weight of the paper's objective in the total.
         distill: weight of the distillation term towards the solver's mesh (0: none, the paper).
+        distill_target: the mesh distilled: ``"solver"`` (the Object-IR solver's least-squares
+            mesh, :func:`~objectir.train.datasets.solver_target`) or ``"axis"`` (the axis-aligned
+            method's mesh from the boxes, :func:`~objectir.train.datasets.axis_target`: the
+            objective of ``retarget()``'s default).
+        axis_weight: weight of :func:`objectir.losses.axis_loss` (the kept axis keeps its scale,
+            grid lines stay straight; 0: none, the paper).
         aspect: weight of the distortion term: the paper's distortion error (Sec. 3.3) of the
             training boxes mapped through the predicted meshes (0: none, the paper).
         max_steps: steps to train.
@@ -146,6 +153,8 @@ class TrainConfig:
     lambda_b: float = 0.01
     paper_weight: float = 1.0
     distill: float = 0.0
+    distill_target: str = "solver"
+    axis_weight: float = 0.0
     aspect: float = 0.0
     max_steps: int = 50_000
     seed: int = 0
@@ -177,10 +186,14 @@ class TrainConfig:
         if self.batch_size < 1 or self.max_steps < 0:
             raise ValueError("batch_size must be >= 1 and max_steps >= 0")
         if (
-            min(self.distill, self.paper_weight, self.aspect) < 0
-            or self.distill + self.paper_weight + self.aspect == 0
+            min(self.distill, self.paper_weight, self.aspect, self.axis_weight) < 0
+            or self.distill + self.paper_weight + self.aspect + self.axis_weight == 0
         ):
-            raise ValueError("distill, aspect and paper_weight must be >= 0, and not all 0")
+            raise ValueError("distill, aspect, axis_weight and paper_weight must be >= 0, and not all 0")
+        if self.distill_target not in DISTILL_TARGETS:
+            raise ValueError(
+                f"distill_target must be one of {list(DISTILL_TARGETS)}, got {self.distill_target!r}"
+            )
 
 
 # ---------------------------------------------------------------------------- data
@@ -244,6 +257,7 @@ def train_step_losses(
         "geometric": zero,
         "boundary": zero,
         "distill": zero,
+        "axis": zero,
         "aspect": zero,
     }
     m_f = Mesh.rigid(h2, w2, grid, batch=b, device=img.device, dtype=img.dtype).deform(motion)
@@ -272,6 +286,12 @@ def train_step_losses(
         err = pred - batch["target"].to(pred)
         edge = (err[:, :, 1:] - err[:, :, :-1]).abs().mean() + (err[:, 1:] - err[:, :-1]).abs().mean()
         out["distill"] = err.abs().mean() + edge
+    if cfg.axis_weight > 0:
+        if uses_inverse_deformation((h, w), (h2, w2)):
+            pair = (m_f.scale_to(h, w), Mesh.rigid(h2, w2, grid, batch=b, device=img.device, dtype=img.dtype))
+        else:
+            pair = (Mesh.rigid(h, w, grid, batch=b, device=img.device, dtype=img.dtype), m_f)
+        out["axis"] = axis_loss(*pair, reduction="mean")
     if cfg.aspect > 0 and boxes.shape[1] > 0:
         dummy = boxes.new_tensor([0.0, 0.0, 1.0, 1.0])
         clean = torch.where(valid[..., None], boxes, dummy)
@@ -288,7 +308,12 @@ def train_step_losses(
         err = (ar_out / ar_in - 1).abs() * valid.to(ar_in.dtype)
         out["aspect"] = err.sum() / valid.sum().clamp(min=1)
     out["paper"] = paper
-    out["total"] = cfg.paper_weight * paper + cfg.distill * out["distill"] + cfg.aspect * out["aspect"]
+    out["total"] = (
+        cfg.paper_weight * paper
+        + cfg.distill * out["distill"]
+        + cfg.axis_weight * out["axis"]
+        + cfg.aspect * out["aspect"]
+    )
     return out
 
 
@@ -424,6 +449,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         sources,
         grid=(int(cfg.grid[0]), int(cfg.grid[1])),
         distill=cfg.distill > 0,
+        distill_target=cfg.distill_target,
         crop=cfg.crop,
         box_area=cfg.box_area,
     )
@@ -449,7 +475,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
     loss_fn = ObjectIRLoss(cfg.lambda_o, cfg.lambda_g, cfg.lambda_b).to(device)
 
     log_path = out_dir / "log.csv"
-    fields = ["step", "lr", "total", "paper", "object", "geometric", "boundary", "distill", "aspect"]
+    fields = ["step", "lr", "total", "paper", "object", "geometric", "boundary", "distill", "axis", "aspect"]
     fields += ["val_total", "val_distill", "val_aspect", "seconds"]
     writer = None
     tb = None
@@ -501,7 +527,7 @@ def train(cfg: TrainConfig) -> dict[str, Any]:
         if rank == 0:
             bar.update(1)
             bar.set_postfix(
-                {k: f"{vals[k]:.4g}" for k in ("total", "object", "geometric", "distill", "aspect")}
+                {k: f"{vals[k]:.4g}" for k in ("total", "object", "geometric", "distill", "axis", "aspect")}
             )
         last = step == cfg.max_steps
         row: dict[str, Any] | None = None
@@ -691,6 +717,14 @@ def _cmd_train(args: argparse.Namespace) -> int:
     model: dict[str, Any] = {}
     if args.inputs:
         model["inputs"] = [s.strip() for s in args.inputs.split(",") if s.strip()]
+    if args.prior is not None:
+        if args.arch != "objectir_small":
+            print(
+                f"objectir train: --prior is an option of --arch objectir_small, not {args.arch}",
+                file=sys.stderr,
+            )
+            return 2
+        model["prior"] = args.prior
     cfg = TrainConfig(
         arch=args.arch,
         model=model,
@@ -721,6 +755,8 @@ def _cmd_train(args: argparse.Namespace) -> int:
         lambda_b=args.lambda_b,
         paper_weight=args.paper_weight,
         distill=args.distill,
+        distill_target=args.distill_target,
+        axis_weight=args.axis_loss,
         aspect=args.aspect,
         max_steps=args.max_steps,
         seed=args.seed,
@@ -796,6 +832,11 @@ def register(subparsers: Any) -> None:
     g = p.add_argument_group("model")
     g.add_argument("--arch", default=d.arch, choices=("objectir_net", "objectir_small"))
     g.add_argument("--inputs", help="comma-separated network inputs among image, boxes, ratio")
+    g.add_argument(
+        "--prior",
+        choices=["paper", "axis"],
+        help="objectir_small's rest-length prior: the paper's uniform scale or the axis-aligned objective",
+    )
     g.add_argument("--grid", type=_pair(int), default=d.grid, help="mesh quads UxV (default 8x8)")
     g.add_argument("--backbone-weights", help="torchvision ResNet-50 state dict (.pth) for objectir_net")
     g = p.add_argument_group("data")
@@ -848,6 +889,18 @@ def register(subparsers: Any) -> None:
     )
     g.add_argument(
         "--distill", type=float, default=d.distill, help="weight of distillation to the solver's mesh"
+    )
+    g.add_argument(
+        "--distill-target",
+        choices=list(DISTILL_TARGETS),
+        default=d.distill_target,
+        help="mesh to distil: the Object-IR solver's or the axis-aligned method's",
+    )
+    g.add_argument(
+        "--axis-loss",
+        type=float,
+        default=d.axis_weight,
+        help="weight of the axis loss (kept axis keeps its scale, straight grid lines)",
     )
     g.add_argument("--aspect", type=float, default=d.aspect, help="weight of the boxes' distortion error")
     g = p.add_argument_group("run")
