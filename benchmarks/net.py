@@ -15,7 +15,14 @@ network never saw them in training), at the width ratios 0.5, 0.75, 1.25, 1.5 an
 - ``sr``: the mean over images of the scale retention (``objectir.scale_retention`` with
   ``s = sqrt(ratio)``), ``sr_min`` its minimum (anti-shrink: >= 0.6 required);
 - ``uncovered``: the mean fraction of output pixels that no target quad covers (rectangularity:
-  0 for a mesh whose boundary stays on the output rectangle).
+  0 for a mesh whose boundary stays on the output rectangle);
+- ``stretch``: the mean over images of the cross-axis stretch
+  (``objectir.evaluation.cross_axis_stretch``: for a width change, how far the local vertical
+  scale strays from 1; 0 when rows keep their height), the measure of the issue that made the
+  axis-aligned method the default.
+
+``--methods`` may add ``axis`` (the default's axis-aligned method with the annotated boxes,
+``method="axis"``; it reads the pixels too, the network only the boxes) for reference.
 
 The bar (``meets_bar``): at each ratio the network's ``de`` is at most 1.25 times the solver's,
 its mean ``sr`` at least 0.6 and its ``uncovered`` no larger than the solver's (+1e-4);
@@ -58,6 +65,7 @@ from objectir import (  # noqa: E402
     scale_retention,
     to_tensor,
 )
+from objectir.evaluation.measures import cross_axis_stretch, mesh_point_map  # noqa: E402
 from objectir.retarget import target_size  # noqa: E402
 from objectir.warp import assign_pixels  # noqa: E402
 
@@ -83,7 +91,7 @@ def quality(items: list[dict], retargeters: dict[str, Retargeter], ratios=RATIOS
     for ratio in ratios:
         row = {}
         for m, r in retargeters.items():
-            de, sr, unc, secs = [], [], [], []
+            de, sr, unc, secs, stretch = [], [], [], [], []
             for it in items:
                 t, _ = to_tensor(it["image"], name="image")
                 h, w = t.shape[-2:]
@@ -98,11 +106,14 @@ def quality(items: list[dict], retargeters: dict[str, Retargeter], ratios=RATIOS
                 de.append(distortion_error(b64, mb))
                 sr.append(scale_retention(b64, mb, math.sqrt(ratio)))
                 unc.append(float((assign_pixels(tgt) < 0).double().mean()))
+                fmap = mesh_point_map(src, tgt)
+                stretch.append(cross_axis_stretch(fmap, (h, w), (size[0] / h, size[1] / w))[0])
             row[m] = {
                 "de": float(np.mean(de)),
                 "sr": float(np.mean(sr)),
                 "sr_min": float(np.min(sr)),
                 "uncovered": float(np.mean(unc)),
+                "stretch": float(np.nanmean(stretch)),
                 "mesh_ms": 1000 * float(np.median(secs)),
             }
         out[str(ratio)] = row
@@ -192,16 +203,22 @@ def main() -> int:
     report: dict = {"weights": args.weights, "threads": torch.get_num_threads()}
     if not args.no_quality:
         items = load(args.data)
-        rs = {m: (Retargeter(detector=None) if m == "solver" else r_net) for m in args.methods.split(",")}
+        rs = {
+            m: (Retargeter(detector=None) if m in ("solver", "axis") else r_net)
+            for m in args.methods.split(",")
+        }
         q = quality(items, rs, args.ratios)
         report["quality"] = q
         report["images"] = len(items)
-        print(f"{'ratio':>6} {'method':>11} {'DE':>8} {'SR':>7} {'SRmin':>7} {'uncov':>8} {'mesh ms':>8}")
+        print(
+            f"{'ratio':>6} {'method':>11} {'DE':>8} {'SR':>7} {'SRmin':>7} {'uncov':>8} {'stretch':>8} "
+            f"{'mesh ms':>8}"
+        )
         for ratio, row in q.items():
             for m, v in row.items():
                 print(
                     f"{ratio:>6} {m:>11} {v['de']:8.4f} {v['sr']:7.3f} {v['sr_min']:7.3f} "
-                    f"{v['uncovered']:8.5f} {v['mesh_ms']:8.1f}"
+                    f"{v['uncovered']:8.5f} {v['stretch']:8.4f} {v['mesh_ms']:8.1f}"
                 )
         if "solver" in rs and "net" in rs:
             report["verdict"] = verdict(q)
