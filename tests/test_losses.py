@@ -1017,6 +1017,8 @@ class TestAxisLoss:
         per = axis_loss(src, out, reduction="none")
         assert per.shape == (2,) and per[0].item() == 0.0 and per[1].item() > 0
         assert torch.equal(AxisLoss()(src, out), axis_loss(src, out))
+        # a batch-1 input mesh broadcasts, as in the paper's losses
+        torch.testing.assert_close(axis_loss(Mesh.rigid(32, 40, (4, 4)), out, reduction="none"), per)
         assert "straight=1.0" in repr(AxisLoss())
         per.sum().backward()
         assert motion.grad is not None and motion.grad[1].abs().sum() > 0 and motion.grad[0].abs().sum() == 0
@@ -1025,7 +1027,15 @@ class TestAxisLoss:
         ("kwargs", "exc", "match"),
         [
             ({"mesh_out": "x"}, TypeError, "mesh_out"),
-            ({"mesh_out": Mesh.rigid(32, 20, (2, 4))}, ValueError, "same grid"),
+            ({"mesh_out": Mesh.rigid(32, 20, (2, 4))}, ShapeError, "same grid"),
+            (
+                {
+                    "mesh_in": Mesh.rigid(32, 40, (4, 4), batch=2),
+                    "mesh_out": Mesh.rigid(32, 20, (4, 4), batch=3),
+                },
+                ShapeError,
+                "batches",
+            ),
             ({"straight": -1.0}, ValueError, "straight"),
             ({"reduction": "max"}, ValueError, "reduction"),
         ],

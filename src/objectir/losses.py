@@ -620,8 +620,8 @@ def axis_loss(mesh_in: Mesh, mesh_out: Mesh, *, straight: float = 1.0, reduction
         enlargement pass the reduction pair, as for the paper's losses.
 
     Args:
-        mesh_in: the input mesh (rigid for a reduction).
-        mesh_out: the output mesh.
+        mesh_in: the input mesh (rigid for a reduction), batch ``B`` or 1.
+        mesh_out: the output mesh, batch ``B`` or 1.
         straight: weight of the straight-line term (a number >= 0).
         reduction: ``"sum"`` (per image the sum of its terms, then the batch mean), ``"mean"``
             (each term divided by its count, then the batch mean) or ``"none"`` (the ``(B,)``
@@ -632,7 +632,8 @@ def axis_loss(mesh_in: Mesh, mesh_out: Mesh, *, straight: float = 1.0, reduction
 
     Raises:
         TypeError: a mesh that is not a ``Mesh``.
-        ValueError: meshes of different grids or batches, a negative ``straight``, bad ``reduction``.
+        ShapeError: meshes of different grids, or batches that do not match and are not 1.
+        ValueError: a negative ``straight``, bad ``reduction``.
 
     Example:
         >>> src, tgt = Mesh.rigid(32, 32, (4, 4)), Mesh.rigid(32, 16, (4, 4))
@@ -645,18 +646,23 @@ def axis_loss(mesh_in: Mesh, mesh_out: Mesh, *, straight: float = 1.0, reduction
     """
     _check_mesh(mesh_in, "mesh_in")
     _check_mesh(mesh_out, "mesh_out")
-    if mesh_in.grid != mesh_out.grid or mesh_in.vertices.shape[0] != mesh_out.vertices.shape[0]:
-        raise ValueError(
-            f"mesh_in and mesh_out must have the same grid and batch, got {mesh_in.grid} x "
-            f"{mesh_in.vertices.shape[0]} and {mesh_out.grid} x {mesh_out.vertices.shape[0]}"
+    if mesh_in.grid != mesh_out.grid:
+        raise ShapeError(
+            f"mesh_in and mesh_out must have the same grid, got {mesh_in.grid} and {mesh_out.grid}; "
+            "build both with the same grid=(U, V)"
         )
+    batches = [mesh_in.batch_size, mesh_out.batch_size]
+    b = max(batches)
+    if any(n not in (1, b) for n in batches):
+        raise ShapeError(f"mesh_in and mesh_out have batches {batches}; they must match or be 1")
     straight = float(straight)
     if not straight >= 0:
         raise ValueError(f"straight must be a number >= 0, got {straight}")
     reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
     (h, w), (h2, w2) = mesh_in.size, mesh_out.size
     u, v = mesh_in.grid
-    p, q = mesh_in.vertices, mesh_out.vertices.to(mesh_in.vertices.dtype)
+    dt = torch.promote_types(mesh_in.dtype, mesh_out.dtype)
+    p, q = mesh_in.expand(b).vertices.to(dt), mesh_out.expand(b).vertices.to(dt)
     terms = []
     if h2 == h:  # vertical edges keep their length
         d_in, d_out = p[:, 1:, :, 1] - p[:, :-1, :, 1], q[:, 1:, :, 1] - q[:, :-1, :, 1]
