@@ -196,6 +196,8 @@ class TestAxisTarget:
         # the box (the first 15 px, a quarter) keeps (nearly) its 15 px: 2 output cells of 7.5 px
         assert t[0, 1, 0].item() + 1 == pytest.approx(2.0, abs=0.05)
         assert t[..., 1].abs().max() == 0  # rows keep their height
+        with pytest.raises(ValueError, match="crop=0"):
+            axis_target(torch.zeros(0, 4), (40, 60), (40, 30), (4, 4), AxisConfig())
 
     def test_samples_carry_the_chosen_target(self) -> None:
         ds = TrainingSamples([SyntheticScenes(4)], grid=(4, 4), distill=True, distill_target="axis")
