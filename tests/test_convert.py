@@ -12,7 +12,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from PIL import Image
 
-from objectir._checks import ShapeError
+from objectir._checks import ShapeError, all_finite
 from objectir._convert import ImageSpec, from_tensor, to_tensor
 
 RNG_SEED = 0
@@ -486,6 +486,43 @@ class TestFromTensorErrors:
         t[0, 0, 1, 1] = float("nan")
         with pytest.raises(ValueError, match="tensor contains NaN or inf"):
             from_tensor(t, spec)
+
+
+class TestAllFinite:
+    """all_finite, the fast NaN/inf test behind the image checks (a sum, then the exact test)."""
+
+    @pytest.mark.parametrize(
+        "values", [[float("nan")], [float("inf")], [-float("inf")], [float("inf"), -float("inf")]]
+    )
+    @pytest.mark.parametrize("dtype", [torch.float16, torch.float32, torch.float64])
+    def test_non_finite_found(self, values, dtype):
+        """Any NaN or inf, also inf beside -inf (whose sum is NaN), makes it False."""
+        t = torch.rand(1, 3, 17, 23).to(dtype)
+        t.view(-1)[[5, 400][: len(values)]] = torch.tensor(values, dtype=dtype)
+        assert all_finite(t) is False and all_finite(t.permute(0, 2, 3, 1)) is False
+
+    def test_overflowing_sum_is_still_finite(self):
+        """Finite values whose sum overflows (float16 above 65504) are finite: the exact test decides."""
+        t = torch.full((1, 1, 64, 64), 60000.0, dtype=torch.float16)
+        assert not torch.isfinite(t.sum()) and all_finite(t) is True
+
+    def test_other_dtypes_and_empty(self):
+        """Integer, bool and empty tensors are finite; a tensor needing grad is tested without a graph."""
+        assert all_finite(torch.arange(5)) and all_finite(torch.zeros(3, dtype=torch.bool))
+        assert all_finite(torch.zeros(0, 4))
+        g = torch.rand(4, requires_grad=True)
+        assert all_finite(g) is True and g.grad is None
+
+    @settings(max_examples=50, deadline=None)
+    @given(
+        arrays(
+            np.float32, st.integers(1, 40), elements=st.floats(width=32, allow_nan=True, allow_infinity=True)
+        )
+    )
+    def test_matches_isfinite(self, arr):
+        """The answer is torch.isfinite(x).all() for any float32 values."""
+        t = torch.from_numpy(arr)
+        assert all_finite(t) == bool(torch.isfinite(t).all())
 
 
 class TestImageSpec:

@@ -24,7 +24,7 @@ import torch
 from PIL import Image
 from torch import Tensor
 
-from objectir._checks import ShapeError
+from objectir._checks import ShapeError, all_finite
 
 __all__ = ["ImageSpec", "from_tensor", "to_tensor"]
 
@@ -198,7 +198,7 @@ def from_tensor(tensor: Tensor, spec: ImageSpec) -> Any:
             f"tensor must hold one image (B == 1) to convert back to a {spec.kind} {spec.layout} "
             f"image, got {tuple(tensor.shape)}; convert each with from_tensor(tensor[i:i + 1], spec)"
         )
-    if not bool(torch.isfinite(tensor.detach()).all()):
+    if not all_finite(tensor.detach()):
         raise ValueError("tensor contains NaN or inf; fix their source before converting back")
 
     if isinstance(spec.dtype, torch.dtype):  # kind == "torch"
@@ -341,7 +341,7 @@ def _check_range_numpy(image: np.ndarray[Any, Any], name: str) -> None:
 
 
 def _check_range(image: Tensor, name: str) -> None:
-    if not bool(torch.isfinite(image).all()):
+    if not all_finite(image):
         raise ValueError(f"{name} contains NaN or inf; replace them (torch.nan_to_num) or fix their source")
     lo, hi = float(image.min()), float(image.max())
     if lo < 0 or hi > 1:
