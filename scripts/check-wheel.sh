@@ -110,6 +110,10 @@ for name in ("photo.jpg", "sample.jpg"):
     assert pil_out.size == (out.shape[1], out.shape[0]), (name, pil_out.size, out.shape)
     print(f"check-wheel: {name} {img.shape} -> numpy {out.shape}, PIL {pil_out.size}", file=sys.stderr)
 
+# the face cascade objectir ships (package data) loads from the installed package
+from objectir.detect import BUNDLED_CASCADES, FaceDetector
+assert FaceDetector(cascades=BUNDLED_CASCADES).cascades == BUNDLED_CASCADES
+
 t_out = objectir.retarget(torch.rand(1, 3, 240, 320), 0.5)    # (B, C, H, W) float in [0, 1]
 assert isinstance(t_out, torch.Tensor), type(t_out)
 assert t_out.shape == (1, 3, 240, 160), t_out.shape

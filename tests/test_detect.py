@@ -661,6 +661,59 @@ class TestFaceDetector:
         assert d.labels and set(d.labels) == {"face"}
         assert max(_iou(b, [175, 60, 270, 165]) for b in d.boxes) >= 0.6
 
+    def test_bundled_lbp_cascade(self, astronaut):
+        """The LBP cascade shipped in objectir/data loads by name and finds the astronaut's face."""
+        pytest.importorskip("cv2")
+        from objectir.detect import BUNDLED_CASCADES
+
+        assert BUNDLED_CASCADES == ("lbp_frontalface_improved",)
+        d = FaceDetector(cascades="lbp_frontalface_improved")(astronaut)[0]
+        assert d.labels == ["face"] * len(d) and len(d) >= 1
+        assert max(_iou(b, [175, 60, 270, 165]) for b in d.boxes) >= 0.5
+
+    def test_unknown_cascade_lists_all(self):
+        """An unknown name raises ValueError listing OpenCV's Haar cascades and the bundled one."""
+        pytest.importorskip("cv2")
+        try:
+            FaceDetector()
+        except ImportError as exc:  # an OpenCV without bundled cascades (5.x wheels)
+            pytest.skip(str(exc))
+        with pytest.raises(
+            ValueError,
+            match=r"unknown cascade 'nope'; available: .*frontalface_alt2.*lbp_frontalface_improved",
+        ):
+            FaceDetector(cascades=("nope",))
+
+    def test_missing_bundled_file_is_loud(self, monkeypatch, tmp_path):
+        """A broken install without the bundled file raises FileNotFoundError: faces never go silently."""
+        pytest.importorskip("cv2")
+        import objectir.detect.faces as faces
+
+        monkeypatch.setattr(faces, "_bundled_path", lambda name: tmp_path / "missing.xml")
+        with pytest.raises(FileNotFoundError, match="reinstall objectir"):
+            FaceDetector(cascades=("lbp_frontalface_improved",))
+
+    def test_default_method_runs_both_cascades(self):
+        """The axis method's detector scans with the Haar cascade, then the bundled LBP one."""
+        pytest.importorskip("cv2")
+        from objectir.retarget import _face_detector
+
+        det = _face_detector()
+        if det is None:
+            pytest.skip("OpenCV without cascades")
+        assert det.cascades == ("frontalface_alt2", "lbp_frontalface_improved")
+
+    def test_gray_of_one_channel_and_rgba(self, astronaut):
+        """Grey and RGBA images give the faces of the RGB image's luminance and of the RGB part."""
+        pytest.importorskip("cv2")
+        det = FaceDetector()
+        rgb = det(astronaut)[0].boxes
+        w = torch.tensor([0.299, 0.587, 0.114])[:, None, None]
+        grey = (astronaut * w).sum(1, keepdim=True)
+        rgba = torch.cat([astronaut, torch.ones_like(astronaut[:, :1])], 1)
+        assert len(rgb) >= 1
+        assert torch.allclose(det(grey)[0].boxes, rgb) and torch.equal(det(rgba)[0].boxes, rgb)
+
 
 class TestCombinedDetector:
     def test_priority_and_dedup(self):

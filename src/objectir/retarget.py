@@ -90,7 +90,13 @@ def _face_detector() -> Any:
     try:
         from .detect.faces import FaceDetector
 
-        return FaceDetector(max_side=256, scale_factor=1.2, min_size=0.1, expand=1.3)
+        return FaceDetector(
+            cascades=("frontalface_alt2", "lbp_frontalface_improved"),
+            max_side=256,
+            scale_factor=1.2,
+            min_size=0.1,
+            expand=1.3,
+        )
     except ImportError:
         return None
 

@@ -33,10 +33,11 @@ from ._base import (
     run_detector,
 )
 from .adapters import TorchvisionDetector, YOLODetector
-from .faces import CombinedDetector, FaceDetector
+from .faces import BUNDLED_CASCADES, CombinedDetector, FaceDetector
 from .saliency import SALIENCY_METHODS, SaliencyDetector, box_iou, importance_map, saliency_map
 
 __all__ = [
+    "BUNDLED_CASCADES",
     "SALIENCY_METHODS",
     "CombinedDetector",
     "Detections",

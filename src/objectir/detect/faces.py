@@ -23,12 +23,23 @@ from .._checks import check_image
 from ._base import Detections, get_detector, register_detector
 from .saliency import SaliencyDetector, box_iou
 
-__all__ = ["CombinedDetector", "FaceDetector"]
+__all__ = ["BUNDLED_CASCADES", "CombinedDetector", "FaceDetector"]
 
 _CV2_HINT = (
     'install OpenCV with `pip install objectir[opencv]` (or `pip install "opencv-python-headless<5"`: '
     "the 4.x wheels ship the Haar cascades), or use detector='saliency'"
 )
+
+
+BUNDLED_CASCADES = ("lbp_frontalface_improved",)
+"""Cascades shipped inside this package (``objectir/data``), usable by name in :class:`FaceDetector`."""
+
+
+def _bundled_path(name: str) -> Any:
+    """The file of a bundled cascade (``lbp_x`` is ``data/lbpcascade_x.xml``)."""
+    import importlib.resources
+
+    return importlib.resources.files("objectir").joinpath("data", f"lbpcascade_{name[4:]}.xml")
 
 
 def _require_cv2() -> Any:
@@ -48,12 +59,19 @@ class FaceDetector:
     about its centre by ``expand`` (Haar boxes hug the eyes and mouth; 1.0 keeps them). Scores are 1;
     labels are ``"face"``.
 
+    Cascades come from two places: OpenCV's wheel (its Haar cascades, ``cv2.data.haarcascades``:
+    the name without the ``haarcascade_`` prefix, e.g. ``"frontalface_alt2"``) and this package
+    (:data:`BUNDLED_CASCADES`: ``"lbp_frontalface_improved"``, the LBP cascade of Puttemans, Ergun
+    and Goedemé, 2017, from OpenCV's source tree, which its wheels leave out; it finds close-up and
+    slightly turned faces the Haar cascades miss, in a fifth of their time).
+
     Convention:
         ``image`` is ``(B, C, H, W)`` float in [0, 1]; boxes are ``[x1, y1, x2, y2]`` input pixels.
 
     Args:
-        cascades: cascade names without the ``haarcascade_`` prefix and ``.xml`` suffix, e.g.
-            ``"frontalface_alt2"``, ``"frontalface_default"``, ``"profileface"``.
+        cascades: cascade names: OpenCV's Haar cascades without the ``haarcascade_`` prefix and
+            ``.xml`` suffix (``"frontalface_alt2"``, ``"frontalface_default"``, ``"profileface"``)
+            or a bundled one (``"lbp_frontalface_improved"``).
         max_side: working resolution of the longer side (smaller is faster and misses small faces).
         scale_factor: ``detectMultiScale``'s pyramid step.
         min_neighbors: ``detectMultiScale``'s vote threshold (higher: fewer false faces).
@@ -87,8 +105,15 @@ class FaceDetector:
             cascades = (cascades,)
         self._cascades = []
         for c in cascades:
-            path = os.path.join(root or "", f"haarcascade_{c}.xml")
-            if root is None or not os.path.isfile(path):
+            if c in BUNDLED_CASCADES:
+                path = str(_bundled_path(c))
+                if not os.path.isfile(path):  # a broken install: never go on without the faces
+                    raise FileNotFoundError(
+                        f"objectir's bundled cascade {path} is missing; reinstall objectir"
+                    )
+            else:
+                path = os.path.join(root or "", f"haarcascade_{c}.xml")
+            if c not in BUNDLED_CASCADES and (root is None or not os.path.isfile(path)):
                 found = (
                     sorted(f[12:-4] for f in os.listdir(root) if f.startswith("haarcascade_")) if root else []
                 )
@@ -97,7 +122,9 @@ class FaceDetector:
                         f"this OpenCV ({getattr(cv2, '__version__', '?')}) ships no Haar cascades; "
                         f"{_CV2_HINT}"
                     )
-                raise ValueError(f"cascades: unknown cascade {c!r}; available: {', '.join(found)}")
+                raise ValueError(
+                    f"cascades: unknown cascade {c!r}; available: {', '.join(found + list(BUNDLED_CASCADES))}"
+                )
             clf = cv2.CascadeClassifier(path)
             if clf.empty():  # pragma: no cover - a corrupt install
                 raise ImportError(f"OpenCV could not load {path}; reinstall it: {_CV2_HINT}")
@@ -121,11 +148,9 @@ class FaceDetector:
         s = min(1.0, self.max_side / max(h, w))
         hs, ws = max(1, round(h * s)), max(1, round(w * s))
         x = image.detach()[:, :3].float().clamp(0, 1)
-        gray = (
-            x.mean(1, keepdim=True)
-            if x.shape[1] != 3
-            else (x * x.new_tensor([0.299, 0.587, 0.114])[:, None, None]).sum(1, keepdim=True)
-        )
+        # one pass over the pixels (a product and a sum over channels would make two full-size copies)
+        weights = x.new_tensor([0.299, 0.587, 0.114]) if x.shape[1] == 3 else x.new_full((1,), 1.0)
+        gray = torch.einsum("bchw,c->bhw", x, weights)[:, None]
         if (hs, ws) != (h, w):
             gray = F.interpolate(gray, size=(hs, ws), mode="area")
         gray_u8 = (gray[:, 0] * 255).round().to(torch.uint8).cpu().numpy()
