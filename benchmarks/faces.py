@@ -8,11 +8,17 @@ min_size=0.1, expand=1.3)``). This script reports, on the dev set's annotations:
   ``head`` (heads seen from the side, back or top, and an eagle's head: not what a frontal face
   detector finds);
 - the detections on images without an annotated face (false positives are protected too);
-- the median time per photo with ``torch.get_num_threads()`` threads and OpenCV on one thread.
+- the median time per photo with ``torch.get_num_threads()`` threads and OpenCV on one thread;
+- with ``--cascades``, the same for another cascade list (``FaceDetector``'s names), e.g.
+  ``--cascades frontalface_alt2`` for the Haar cascade alone (the default before 2026-12-15).
+
+``--list DIR`` prints the faces found on every image of a folder without annotations (the
+held-out sets of ``benchmarks/unseen_photos.py``), to be checked by eye.
 
 Usage (from the repository root)::
 
-    python benchmarks/faces.py [--data ../shared/data/retarget-dev]
+    python benchmarks/faces.py [--data ../shared/data/retarget-dev] [--cascades A,B]
+    python benchmarks/faces.py --list unseen6/images [--cascades A,B]
 """
 
 from __future__ import annotations
@@ -38,6 +44,12 @@ from objectir.retarget import _face_detector  # noqa: E402
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--data", type=Path, default=ROOT.parent / "shared/data/retarget-dev")
+    p.add_argument(
+        "--cascades", default=None, help="comma-separated cascade names (default: the axis method's)"
+    )
+    p.add_argument(
+        "--list", type=Path, default=None, help="a folder of images: print the faces found on each"
+    )
     args = p.parse_args()
     torch.set_num_threads(1)
     import cv2
@@ -46,6 +58,26 @@ def main() -> None:
     det = _face_detector()
     if det is None:
         raise SystemExit("OpenCV is not installed: pip install 'opencv-python-headless<5'")
+    if args.cascades:
+        from objectir.detect import FaceDetector
+
+        det = FaceDetector(
+            cascades=tuple(args.cascades.split(",")),
+            max_side=det.max_side,
+            scale_factor=det.scale_factor,
+            min_neighbors=det.min_neighbors,
+            min_size=det.min_size,
+            expand=det.expand,
+        )
+    if args.list is not None:
+        files = sorted(f for f in args.list.iterdir() if f.suffix.lower() in (".png", ".jpg", ".jpeg"))
+        print(f"detector {det!r}; {len(files)} images in {args.list}")
+        for f in files:
+            img = np.asarray(Image.open(f).convert("RGB")).copy()
+            found = det(torch.as_tensor(img).permute(2, 0, 1)[None].float() / 255)[0].boxes
+            if len(found):
+                print(f"{f.name}: {[[round(v) for v in b] for b in found.tolist()]}")
+        return
     ann = json.loads((args.data / "annotations.json").read_text())
     hits = {"face": [0, 0], "face+head": [0, 0]}
     extra, times = [], []

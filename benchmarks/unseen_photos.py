@@ -1,4 +1,10 @@
-"""Build the held-out photo sets `unseen4`, `unseen5` and `unseen6` of the blind studies.
+"""Build the held-out photo sets `unseen4` to `unseen7` of the blind studies.
+
+`unseen7` (15 photos, 2026-12-15) gathers the sample and test photos of six more PyPI files, most
+of them showing people: portraits (the test photos of `face_recognition` 1.3.0 and `facexlib`
+0.3.0, the demo portrait of `mahotas` 1.4.19), a group (`insightface` 0.7.3), the quokka of
+`imgaug` 0.4.0, and `realesrgan` 0.3.0's input photos (a couple, children, a wolf, a beach, a
+tower, branches; a photo with transparency is laid on white).
 
 The photos of `unseen4` and `unseen5` come from Debian bookworm packages that anyone can fetch
 (`apt-get download`, no install needed): OpenCV's sample data, the Plasma, MATE, Lomiri and UKUI
@@ -18,6 +24,11 @@ with an ``annotations.json`` without boxes, the format `objectir study make` rea
     #   opencv-contrib-python-4.10.0.84.tar.gz
     #   scikit_learn-1.5.2-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl
     python benchmarks/unseen_photos.py debs unseen6 DATA6
+    # unseen7 (portraits, groups and scenes; mostly people): six more PyPI files, e.g.
+    #   (cd debs && pip download --no-deps --no-binary :all: face_recognition==1.3.0 \
+    #       insightface==0.7.3 realesrgan==0.3.0 facexlib==0.3.0 &&
+    #    pip download --no-deps imgaug==0.4.0 mahotas==1.4.19)   # the cp311 manylinux wheel
+    python benchmarks/unseen_photos.py debs unseen7 DATA7
 
 Licences: each package's ``/usr/share/doc/PACKAGE/copyright``. The photos are not copied into
 this repository; only their names and the studies' answers are.
@@ -128,6 +139,12 @@ _SK = "scikit_learn-1.5.2-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64
 _M = "opencv-contrib-python-4.10.0.84/opencv_contrib/"
 _TUT = _M + "modules/ximgproc/tutorials/images/"
 _PANEL = (0, 0, 512, 470)  # the tutorial figures' "Source" panel without its label
+_FR = "face_recognition-1.3.0.tar.gz"
+_IF = "insightface-0.7.3.tar.gz"
+_MH = "mahotas-1.4.19-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64.whl"
+_IA = "imgaug-0.4.0-py2.py3-none-any.whl"
+_RE = "realesrgan-0.3.0.tar.gz"
+_FX = "facexlib-0.3.0.tar.gz"
 
 # name -> (archive file, member, crop box or None)
 ARCHIVE_SETS: dict[str, dict[str, tuple[str, str, tuple[int, int, int, int] | None]]] = {
@@ -152,6 +169,27 @@ ARCHIVE_SETS: dict[str, dict[str, tuple[str, str, tuple[int, int, int, int] | No
         "sk_china": (_SK, "sklearn/datasets/images/china.jpg", None),
         "sk_flower": (_SK, "sklearn/datasets/images/flower.jpg", None),
     },
+    "unseen7": {
+        **{
+            f"fr_{n}": (_FR, f"face_recognition-1.3.0/tests/test_images/{n}.jpg", None)
+            for n in ("biden", "obama", "obama2", "obama3")
+        },
+        "if_group": (_IF, "insightface-0.7.3/insightface/data/images/t1.jpg", None),
+        "mh_portrait": (_MH, "mahotas/demos/data/luispedro.jpg", None),
+        "ia_quokka": (_IA, "imgaug/quokka.jpg", None),
+        **{
+            f"re_{n.split('.')[0].lower()}": (_RE, f"realesrgan-0.3.0/inputs/{n}", None)
+            for n in (
+                "00003.png",
+                "00017_gray.png",
+                "ADE_val_00000114.jpg",
+                "OST_009.png",
+                "children-alpha.png",
+                "wolf_gray.jpg",
+            )
+        },
+        **{f"fx_{n}": (_FX, f"facexlib-0.3.0/assets/{n}.jpg", None) for n in ("test", "test2")},
+    },
 }
 
 
@@ -161,12 +199,20 @@ def _from_archive(folder: Path, archive: str, member: str) -> Image.Image:
         raise SystemExit(f"{path} is missing: download {archive} from PyPI into {folder}")
     if archive.endswith(".whl"):
         with zipfile.ZipFile(path) as z, z.open(member) as f:
-            return Image.open(f).convert("RGB")
+            return _rgb(Image.open(f))
     with tarfile.open(path) as t:
         f = t.extractfile(member)
         if f is None:
             raise SystemExit(f"{member} is not a file in {archive}")
-        return Image.open(f).convert("RGB")
+        return _rgb(Image.open(f))
+
+
+def _rgb(im: Image.Image) -> Image.Image:
+    """RGB; a photo with transparency is laid on white (its hidden pixels are not shown)."""
+    if im.mode in ("RGBA", "LA") or (im.mode == "P" and "transparency" in im.info):
+        im = im.convert("RGBA")
+        return Image.alpha_composite(Image.new("RGBA", im.size, "white"), im).convert("RGB")
+    return im.convert("RGB")
 
 
 def _source(root: Path, spec: str) -> Path:
