@@ -10,7 +10,8 @@ min_size=0.1, expand=1.3)``). This script reports, on the dev set's annotations:
 - the detections on images without an annotated face (false positives are protected too);
 - the median time per photo with ``torch.get_num_threads()`` threads and OpenCV on one thread;
 - with ``--cascades``, the same for another cascade list (``FaceDetector``'s names), e.g.
-  ``--cascades frontalface_alt2`` for the Haar cascade alone (the default before 2026-12-15).
+  ``--cascades frontalface_alt2`` for the Haar cascade alone (the default before 2026-12-15);
+  ``--max-side`` and ``--min-size`` change the working size and the smallest face.
 
 ``--list DIR`` prints the faces found on every image of a folder without annotations (the
 held-out sets of ``benchmarks/unseen_photos.py``), to be checked by eye.
@@ -50,6 +51,8 @@ def main() -> None:
     p.add_argument(
         "--list", type=Path, default=None, help="a folder of images: print the faces found on each"
     )
+    p.add_argument("--max-side", type=int, default=None, help="working size (default: the method's)")
+    p.add_argument("--min-size", type=float, default=None, help="smallest face (of the shorter side)")
     args = p.parse_args()
     torch.set_num_threads(1)
     import cv2
@@ -58,15 +61,15 @@ def main() -> None:
     det = _face_detector()
     if det is None:
         raise SystemExit("OpenCV is not installed: pip install 'opencv-python-headless<5'")
-    if args.cascades:
+    if args.cascades or args.max_side or args.min_size:
         from objectir.detect import FaceDetector
 
         det = FaceDetector(
-            cascades=tuple(args.cascades.split(",")),
-            max_side=det.max_side,
+            cascades=tuple(args.cascades.split(",")) if args.cascades else det.cascades,
+            max_side=args.max_side or det.max_side,
             scale_factor=det.scale_factor,
             min_neighbors=det.min_neighbors,
-            min_size=det.min_size,
+            min_size=args.min_size or det.min_size,
             expand=det.expand,
         )
     if args.list is not None:

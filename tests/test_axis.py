@@ -110,6 +110,46 @@ class TestAxisImportance:
         rows = axis_importance(img, box, 0, cfg)  # rows: the box covers y in [5, 15)
         assert rows[1] > rows[6]
 
+    def test_face_margin(self) -> None:
+        """face_margin widens a face's protection along the axis by that fraction of its extent on
+        each side (clipped to the image); object boxes and the other axis are unchanged."""
+        img = torch.full((1, 3, 40, 80), 0.5)
+        box = torch.tensor([[20.0, 5.0, 40.0, 15.0]])  # cells 2 and 3 of 8 (10 px each)
+        cfg = AxisConfig(cells=8, face_margin=0.5)  # 10 px more on each side: cells 1 to 4
+        face = axis_importance(img, box, 1, cfg, labels=["face"])
+        full = cfg.floor + cfg.face_weight
+        assert face[1:5] == pytest.approx([full] * 4)
+        assert face[0] == pytest.approx(cfg.floor) and face[5] == pytest.approx(cfg.floor)
+        obj = axis_importance(img, box, 1, cfg, labels=["object"])
+        assert obj[1] == pytest.approx(cfg.floor) and obj[2] == pytest.approx(cfg.floor + cfg.box_weight)
+        edge = axis_importance(img, torch.tensor([[0.0, 5.0, 20.0, 15.0]]), 1, cfg, labels=["face"])
+        assert edge[:3] == pytest.approx([full] * 3) and edge[3] == pytest.approx(cfg.floor)
+        rows = axis_importance(img, box, 0, AxisConfig(cells=8, face_margin=1.0), labels=["face"])
+        assert rows[0:5] == pytest.approx([full] * 5) and rows[5] == pytest.approx(cfg.floor)  # y in [0, 25)
+
+    def test_face_crop(self) -> None:
+        """face_crop raises the crop bound of an image with a face box (not of one without)."""
+        img = torch.full((1, 3, 60, 128), 0.5)
+        box = torch.tensor([[32.0, 10.0, 96.0, 50.0]])  # half the width: it cannot fit at 0.4x
+        out = (60, 51)
+        cfg = AxisConfig(face_crop=0.5)
+
+        def cut(labels: list[str], c: AxisConfig) -> float:
+            crop = solve_axis_mesh(img, box, out, c, labels=labels)[2]["crop"]
+            return float(crop[0] + crop[1])
+
+        assert cut(["face"], AxisConfig()) <= 0.35 * 128 + 1e-6
+        assert 0.35 * 128 + 1 < cut(["face"], cfg) <= 0.5 * 128 + 1e-6
+        assert cut(["object"], cfg) == cut(["object"], AxisConfig())
+        with pytest.raises(ValueError, match="face_crop"):
+            AxisConfig(face_crop=1.0)
+
+    def test_face_margin_checked(self) -> None:
+        """A negative or non-numeric face_margin raises ValueError naming it."""
+        for bad in (-0.1, "0.2"):
+            with pytest.raises(ValueError, match="face_margin"):
+                AxisConfig(face_margin=bad)
+
 
 class TestSolveAxisMesh:
     @pytest.mark.parametrize("ratio", [0.5, 0.75, 1.5])

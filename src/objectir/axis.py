@@ -19,6 +19,7 @@ Convention:
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -96,6 +97,11 @@ class AxisConfig:
             they take nearly one scale. Horizontal and vertical lines stay straight anyway.
         straight_length: the shortest line ``straight`` keeps, as a fraction of the image's
             shorter side.
+        face_margin: a face protects this fraction of its width (height, for a height change)
+            more on each side along the axis: the ears and hair beside a face box, which would
+            otherwise take the stretch or squeeze the face is spared.
+        face_crop: above ``crop``, the crop bound of an image with a face box (a face the output
+            cannot hold gets room from cropping its surroundings instead of being squeezed).
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
             for a height change), this fraction of them: small, a small object (a kite, a
             person far away) counts as much as one that fills the column.
@@ -127,8 +133,18 @@ class AxisConfig:
     straight: float = 0.0
     straight_length: float = 0.2
     crop_edge: float = 0.0
+    face_margin: float = 0.0
+    face_crop: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (isinstance(self.face_crop, (int, float)) and 0 <= self.face_crop < 1):
+            raise ValueError(
+                f"face_crop must be a fraction in [0, 1) of the axis (0: as crop), got {self.face_crop!r}"
+            )
+        if not (isinstance(self.face_margin, (int, float)) and self.face_margin >= 0):
+            raise ValueError(
+                f"face_margin must be a fraction >= 0 of a face's width (0: off), got {self.face_margin!r}"
+            )
         if not (isinstance(self.crop_edge, (int, float)) and self.crop_edge >= 0):
             raise ValueError(f"crop_edge must be a weight >= 0 (0: off), got {self.crop_edge!r}")
         if not (isinstance(self.straight, (int, float)) and self.straight >= 0):
@@ -253,6 +269,10 @@ def axis_importance(
     bx = boxes.detach().to(torch.float64).cpu().numpy().reshape(-1, 4)
     for i, box in enumerate(bx):
         lo, hi = (box[0], box[2]) if axis == 1 else (box[1], box[3])
+        face = labels is not None and i < len(labels) and labels[i] == "face"
+        if face and cfg.face_margin > 0:  # the whole head: ears and hair beside the face
+            grow = cfg.face_margin * (hi - lo)
+            lo, hi = max(0.0, lo - grow), min(float(along), hi + grow)
         cover = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None) / np.diff(edges)
         if nb > 1:
             a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
@@ -262,7 +282,6 @@ def axis_importance(
                     np.clip(np.minimum(strips[1:], b) - np.maximum(strips[:-1], a), 0, None) / np.diff(strips)
                 )[:, None]
             )
-        face = labels is not None and i < len(labels) and labels[i] == "face"
         res += (cfg.face_weight if face else cfg.box_weight) * cover
     if cfg.contrast != 1.0 and res.max() > 0 and not cfg.per_term:  # sharpen: plain cells give way first
         top = res.max()
@@ -653,6 +672,8 @@ def solve_axis_mesh(
         ((32, 24), False, True)
     """
     cfg = cfg or AxisConfig()
+    if cfg.face_crop > cfg.crop and labels is not None and "face" in labels[: boxes.shape[0]]:
+        cfg = dataclasses.replace(cfg, crop=cfg.face_crop)
     h, w = image.shape[-2:]
     h2, w2 = out_size
     info: dict[str, object] = {}
