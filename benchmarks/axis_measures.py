@@ -1,7 +1,7 @@
 """Distortion error and lost content of the axis method's variants, and of the network's teacher.
 
-Over the 37 photos of ``../shared/data/retarget-dev`` with annotated boxes, at the reduction
-ratios 0.5 and 0.75 (and 1.5 for the teacher):
+Over the 37 photos of ``../shared/data/retarget-dev`` with annotated boxes, at the width ratios
+0.5 and 0.75 (``--ratios``; 0.5 and 1.5 for the teacher):
 
 - for the default ``retarget(img, r)`` and each ``--axis OPTIONS`` variant (the syntax of
   ``objectir study make --axis``): the mean per-image distortion error of the annotated boxes
@@ -16,6 +16,7 @@ ratios 0.5 and 0.75 (and 1.5 for the teacher):
 Usage (from the repository root)::
 
     python benchmarks/axis_measures.py --axis crop=0.2
+    python benchmarks/axis_measures.py --axis max_scale=4 --ratios 1.25,1.5,1.75
     python benchmarks/axis_measures.py --teacher
 """
 
@@ -49,10 +50,10 @@ def _de(boxes: torch.Tensor, src: Mesh, tgt: Mesh, size: tuple[int, int]) -> flo
     return distortion_error(boxes, torch.minimum(mb.clamp(min=0), lim))
 
 
-def variants(items: list[dict], specs: list[str]) -> None:
+def variants(items: list[dict], specs: list[str], ratios: list[float]) -> None:
     rts = {"default": objectir.Retargeter(), **{s: objectir.Retargeter(axis=_axis_arg(s)) for s in specs}}
     for name, rt in rts.items():
-        for ratio in (0.5, 0.75):
+        for ratio in ratios:
             res: dict[str, list[float]] = {"hand": [], "det": [], "lost": []}
             for it in items:
                 w = it["image"].shape[1]
@@ -100,6 +101,7 @@ def main() -> None:
     p.add_argument("--data", type=Path, default=DATA)
     p.add_argument("--axis", action="append", default=[], metavar="OPTIONS", help="a variant; repeatable")
     p.add_argument("--teacher", action="store_true", help="the network's distillation target instead")
+    p.add_argument("--ratios", default="0.5,0.75", help="width ratios of the variants (default 0.5,0.75)")
     args = p.parse_args()
     torch.set_num_threads(1)
     items = load(args.data)
@@ -107,7 +109,7 @@ def main() -> None:
     if args.teacher:
         teacher(items)
     else:
-        variants(items, args.axis)
+        variants(items, args.axis, [float(r) for r in args.ratios.split(",")])
 
 
 if __name__ == "__main__":

@@ -97,6 +97,20 @@ class TestAxisScales:
         assert crop0 == (0, 0)
 
 
+class TestEnlargementBound:
+    def test_plain_columns_take_the_width(self) -> None:
+        """At 1.5x plain margins stretch up to max_scale (4 by default) so the subject between them
+        keeps more of its width than with the earlier bound of 2.5; no column exceeds the bound."""
+        r = np.full(64, 0.01)
+        r[8:56] = 10.0  # a subject over three quarters of the width, plain margins
+        s4, _, _ = axis_scales(r, 1.5, AxisConfig())
+        s25, _, _ = axis_scales(r, 1.5, AxisConfig(max_scale=2.5))
+        assert AxisConfig().max_scale == 4.0
+        assert s4.max() <= 4.0 + 1e-9 and s25.max() <= 2.5 + 1e-9
+        assert s4[8:56].mean() < s25[8:56].mean() - 0.1 and s4[:8].max() > 2.5
+        assert np.isclose(s4.sum(), 1.5 * 64) and np.isclose(s25.sum(), 1.5 * 64)
+
+
 class TestAxisImportance:
     def test_boxes_and_faces(self) -> None:
         """Columns under a box resist more than the rest; a face box more than an object box."""

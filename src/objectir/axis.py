@@ -60,7 +60,9 @@ class AxisConfig:
         min_scale: smallest scale of a cell when reducing (0.3: at most about 3x squeezed; a
             column squeezed much more shows as a smeared vertical streak, so what does not fit
             is cropped or spread over more columns instead).
-        max_scale: largest scale of a cell when enlarging.
+        max_scale: largest scale of a cell when enlarging (4: plain columns take up to 4 times
+            their width so that subjects keep theirs; with 2.5, the default before 2026-12-15,
+            subjects widened more, and blind raters preferred 4 in 0.60 of their judgements).
         crop: largest fraction of the axis that may be cropped (both ends together) when
             reducing; 0 disables the crop operator.
         crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1, the
@@ -117,7 +119,7 @@ class AxisConfig:
     floor: float = 0.01
     smooth: float = 2.0
     min_scale: float = 0.3
-    max_scale: float = 2.5
+    max_scale: float = 4.0
     crop: float = 0.35
     crop_cost: float = 1.0
     saliency: float = 5.0
@@ -161,6 +163,7 @@ class AxisConfig:
 
 
 BANDED = AxisConfig(
+    max_scale=2.5,
     bands=8,
     per_term=True,
     contrast=1.0,
