@@ -158,6 +158,18 @@ class TestAxisImportance:
         with pytest.raises(ValueError, match="face_crop"):
             AxisConfig(face_crop=1.0)
 
+    def test_face_margin_weight(self) -> None:
+        """With face_margin_weight the margin is a band of that weight; the face keeps its own."""
+        img = torch.full((1, 3, 40, 80), 0.5)
+        box = torch.tensor([[20.0, 5.0, 40.0, 15.0]])  # cells 2 and 3 of 8
+        cfg = AxisConfig(cells=8, face_margin=0.5, face_margin_weight=4.0, contrast=1.0)
+        r = axis_importance(img, box, 1, cfg, labels=["face"])
+        assert r[2:4] == pytest.approx([cfg.floor + cfg.face_weight] * 2)
+        assert r[[1, 4]] == pytest.approx([cfg.floor + 4.0] * 2)
+        assert r[[0, 5]] == pytest.approx([cfg.floor] * 2)
+        with pytest.raises(ValueError, match="face_margin_weight"):
+            AxisConfig(face_margin_weight=-1.0)
+
     def test_face_margin_checked(self) -> None:
         """A negative or non-numeric face_margin raises ValueError naming it."""
         for bad in (-0.1, "0.2"):

@@ -102,6 +102,10 @@ class AxisConfig:
         face_margin: a face protects this fraction of its width (height, for a height change)
             more on each side along the axis: the ears and hair beside a face box, which would
             otherwise take the stretch or squeeze the face is spared.
+        face_margin_weight: the resistance of that margin: ``None`` gives it the face's own
+            (``face_weight``: the face box is widened), a number a band of that weight beside
+            the face, which keeps ``face_weight`` (``box_weight``, 4: the ears resist like an
+            object, and the face stays the most protected).
         face_crop: above ``crop``, the crop bound of an image with a face box (a face the output
             cannot hold gets room from cropping its surroundings instead of being squeezed).
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
@@ -136,6 +140,7 @@ class AxisConfig:
     straight_length: float = 0.2
     crop_edge: float = 0.0
     face_margin: float = 0.0
+    face_margin_weight: float | None = None
     face_crop: float = 0.0
 
     def __post_init__(self) -> None:
@@ -143,6 +148,9 @@ class AxisConfig:
             raise ValueError(
                 f"face_crop must be a fraction in [0, 1) of the axis (0: as crop), got {self.face_crop!r}"
             )
+        fmw = self.face_margin_weight
+        if fmw is not None and not (isinstance(fmw, (int, float)) and fmw >= 0):
+            raise ValueError(f"face_margin_weight must be a weight >= 0 or None (the face's), got {fmw!r}")
         if not (isinstance(self.face_margin, (int, float)) and self.face_margin >= 0):
             raise ValueError(
                 f"face_margin must be a fraction >= 0 of a face's width (0: off), got {self.face_margin!r}"
@@ -275,7 +283,23 @@ def axis_importance(
         face = labels is not None and i < len(labels) and labels[i] == "face"
         if face and cfg.face_margin > 0:  # the whole head: ears and hair beside the face
             grow = cfg.face_margin * (hi - lo)
-            lo, hi = max(0.0, lo - grow), min(float(along), hi + grow)
+            wide = max(0.0, lo - grow), min(float(along), hi + grow)
+            if cfg.face_margin_weight is None:
+                lo, hi = wide
+            else:  # a band of its own weight beside the face, which keeps its own
+                band = np.clip(np.minimum(edges[1:], wide[1]) - np.maximum(edges[:-1], wide[0]), 0, None)
+                band -= np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None)
+                band = band / np.diff(edges)
+                if nb > 1:
+                    a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
+                    band = (
+                        band[None]
+                        * (
+                            np.clip(np.minimum(strips[1:], b) - np.maximum(strips[:-1], a), 0, None)
+                            / np.diff(strips)
+                        )[:, None]
+                    )
+                res += cfg.face_margin_weight * band
         cover = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None) / np.diff(edges)
         if nb > 1:
             a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
