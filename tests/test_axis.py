@@ -170,6 +170,26 @@ class TestAxisImportance:
         with pytest.raises(ValueError, match="face_margin_weight"):
             AxisConfig(face_margin_weight=-1.0)
 
+    def test_enlarge_face_margin(self) -> None:
+        """Enlarging, the columns beside a face resist like an object (the default 0.3 of its
+        width each side), so they stretch less than without; reducing is unchanged."""
+        img = torch.full((1, 3, 60, 128), 0.5)
+        box = torch.tensor([[48.0, 10.0, 80.0, 40.0]])
+        off = AxisConfig(enlarge_face_margin=0.0)
+        assert AxisConfig().enlarge_face_margin == 0.3
+
+        def widths(out: tuple[int, int], cfg: AxisConfig) -> np.ndarray:
+            src, tgt, _ = solve_axis_mesh(img, box, out, cfg, labels=["face"])
+            return np.diff(tgt.vertices[0, 0, :, 0].numpy()) / np.diff(src.vertices[0, 0, :, 0].numpy())
+
+        on, no = widths((60, 192), AxisConfig()), widths((60, 192), off)
+        beside = [19, 20, 21, 22, 23, 40, 41, 42, 43, 44]  # cells within 0.3 x 32 px of the face
+        assert (on[beside] < no[beside]).all() and on[beside].mean() < no[beside].mean() - 0.03
+        assert np.abs(on[24:40] - 1).max() < 0.2  # the face itself stays near its width
+        assert np.allclose(widths((60, 64), AxisConfig()), widths((60, 64), off))
+        with pytest.raises(ValueError, match="enlarge_face_margin"):
+            AxisConfig(enlarge_face_margin=-1)
+
     def test_face_margin_checked(self) -> None:
         """A negative or non-numeric face_margin raises ValueError naming it."""
         for bad in (-0.1, "0.2"):

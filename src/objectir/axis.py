@@ -106,6 +106,10 @@ class AxisConfig:
             (``face_weight``: the face box is widened), a number a band of that weight beside
             the face, which keeps ``face_weight`` (``box_weight``, 4: the ears resist like an
             object, and the face stays the most protected).
+        enlarge_face_margin: when enlarging (and ``face_margin`` is 0), a band of this fraction
+            of a face's width on each side of it resists like an object box (``box_weight``):
+            the ears and hair beside a protected face are not stretched to ``max_scale``, and the
+            face stays the most protected. 0 turns it off.
         face_crop: above ``crop``, the crop bound of an image with a face box (a face the output
             cannot hold gets room from cropping its surroundings instead of being squeezed).
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
@@ -141,12 +145,18 @@ class AxisConfig:
     crop_edge: float = 0.0
     face_margin: float = 0.0
     face_margin_weight: float | None = None
+    enlarge_face_margin: float = 0.3
     face_crop: float = 0.0
 
     def __post_init__(self) -> None:
         if not (isinstance(self.face_crop, (int, float)) and 0 <= self.face_crop < 1):
             raise ValueError(
                 f"face_crop must be a fraction in [0, 1) of the axis (0: as crop), got {self.face_crop!r}"
+            )
+        if not (isinstance(self.enlarge_face_margin, (int, float)) and self.enlarge_face_margin >= 0):
+            raise ValueError(
+                "enlarge_face_margin must be a fraction >= 0 of a face's width (0: off), "
+                f"got {self.enlarge_face_margin!r}"
             )
         fmw = self.face_margin_weight
         if fmw is not None and not (isinstance(fmw, (int, float)) and fmw >= 0):
@@ -172,6 +182,7 @@ class AxisConfig:
 
 BANDED = AxisConfig(
     max_scale=2.5,
+    enlarge_face_margin=0.0,
     bands=8,
     per_term=True,
     contrast=1.0,
@@ -713,8 +724,13 @@ def solve_axis_mesh(
         if n_in == n_out:
             axes[axis] = (torch.linspace(0, n_in, cfg.lines + 1, dtype=torch.float64),) * 2
             continue
+        acfg = cfg
+        if n_out > n_in and cfg.enlarge_face_margin > 0 and cfg.face_margin == 0:
+            acfg = dataclasses.replace(
+                cfg, face_margin=cfg.enlarge_face_margin, face_margin_weight=cfg.box_weight
+            )
         res = axis_importance(
-            image, boxes, axis, cfg, labels=labels, importance=importance, saliency=saliency
+            image, boxes, axis, acfg, labels=labels, importance=importance, saliency=saliency
         )
         smooth = None
         if cfg.straight > 0:
