@@ -56,6 +56,28 @@ class TestQP:
         )
         assert e == pytest.approx(f(c)) and e <= ref.fun + 1e-7
 
+    @pytest.mark.parametrize("seed", range(3))
+    def test_per_cell_upper_bounds(self, seed: int) -> None:
+        """One upper bound per cell: respected, and the optimum of SLSQP with the same bounds."""
+        rng = np.random.default_rng(seed)
+        m = rng.random(48) * rng.choice([0.2, 5.0, 20.0], 48) + 0.1
+        hi = 1.5 + 2.5 * rng.random(48)
+        c, e = _qp(m, 72.0, 1.0, hi, 2.0)
+        assert c.sum() == pytest.approx(72.0) and c.min() >= 1 - 1e-12 and (c <= hi + 1e-12).all()
+
+        def f(x: np.ndarray) -> float:
+            return float(np.sum(m * (x - 1) ** 2) + 2.0 * np.sum(np.diff(x) ** 2))
+
+        ref = minimize(
+            f,
+            np.full(48, 1.5),
+            bounds=list(zip(np.ones(48), hi, strict=True)),
+            constraints=[{"type": "eq", "fun": lambda x: x.sum() - 72.0}],
+            method="SLSQP",
+            options={"maxiter": 1000, "ftol": 1e-13},
+        )
+        assert e <= ref.fun + 1e-7
+
 
 class TestAxisScales:
     def test_resistant_cells_change_less(self) -> None:
@@ -109,6 +131,22 @@ class TestEnlargementBound:
         assert s4.max() <= 4.0 + 1e-9 and s25.max() <= 2.5 + 1e-9
         assert s4[8:56].mean() < s25[8:56].mean() - 0.1 and s4[:8].max() > 2.5
         assert np.isclose(s4.sum(), 1.5 * 64) and np.isclose(s25.sum(), 1.5 * 64)
+
+    def test_stretch_bound_by_resistance(self) -> None:
+        """With stretch_bound_by_resistance a cell's bound falls from max_scale (plain) to the
+        ratio (the busiest), by its resistance before the contrast exponent: a textured margin is
+        stretched less, and the rest takes the difference."""
+        r = np.full(64, 0.01)
+        r[8:56] = 10.0  # a subject
+        r[:8] = 0.01 + 10.0 * 0.3**4  # a textured margin: 0.3 of the subject's, before the contrast
+        on = AxisConfig(stretch_bound_by_resistance=True, smooth=0.0)
+        s_on, _, _ = axis_scales(r, 1.75, on)
+        s_off, _, _ = axis_scales(r, 1.75, AxisConfig(smooth=0.0))
+        assert np.isclose(s_on.sum(), 112.0) and np.isclose(s_off.sum(), 112.0)
+        bound = 1 + 3 * (1 - 0.3)
+        assert s_on[:8].max() == pytest.approx(bound, abs=1e-3) and s_off[:8].min() > bound + 0.1
+        assert np.allclose(s_on[56:], 4.0) and np.allclose(s_off[56:], 4.0)  # plain: max_scale
+        assert s_on[8:56].min() > s_off[8:56].max() and s_on[8:56].max() <= 1.75 + 1e-9
 
 
 class TestAxisImportance:

@@ -110,6 +110,9 @@ class AxisConfig:
             of a face's width on each side of it resists like an object box (``box_weight``):
             the ears and hair beside a protected face are not stretched to ``max_scale``, and the
             face stays the most protected. 0 turns it off.
+        stretch_bound_by_resistance: when enlarging, each cell's bound falls from ``max_scale``
+            (a plain cell) to the ratio itself (the busiest), by its resistance before
+            ``contrast``: textured cells (sand, foliage, a trunk) are not smeared to the bound.
         face_crop: above ``crop``, the crop bound of an image with a face box (a face the output
             cannot hold gets room from cropping its surroundings instead of being squeezed).
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
@@ -146,6 +149,7 @@ class AxisConfig:
     face_margin: float = 0.0
     face_margin_weight: float | None = None
     enlarge_face_margin: float = 0.3
+    stretch_bound_by_resistance: bool = False
     face_crop: float = 0.0
 
     def __post_init__(self) -> None:
@@ -361,7 +365,7 @@ def _block_solve(q: np.ndarray, free: np.ndarray, groups: int, rhs: np.ndarray) 
 def _bound_loop(
     n: int,
     lo: float,
-    hi: float,
+    hi: float | np.ndarray,
     solve: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]],
     gradient: Callable[[np.ndarray, np.ndarray], np.ndarray],
     start: np.ndarray | None = None,
@@ -375,23 +379,24 @@ def _bound_loop(
     """
     fixed = np.zeros(n, dtype=bool)
     val = np.zeros(n)
+    lo_a, hi_a = np.broadcast_to(lo, (n,)), np.broadcast_to(hi, (n,))  # a number or one per variable
     if start is not None and start.shape == (n,):
-        at_lo, at_hi = start <= lo + 1e-12, start >= hi - 1e-12
+        at_lo, at_hi = start <= lo_a + 1e-12, start >= hi_a - 1e-12
         if not (at_lo | at_hi).all():
             fixed = at_lo | at_hi
-            val[at_lo], val[at_hi] = lo, hi
+            val[at_lo], val[at_hi] = lo_a[at_lo], hi_a[at_hi]
     c = np.zeros(n)
     for _ in range(4 * n):
         if fixed.all():
             break
         c, lam = solve(fixed, val)
-        low, high = ~fixed & (c < lo - 1e-12), ~fixed & (c > hi + 1e-12)
+        low, high = ~fixed & (c < lo_a - 1e-12), ~fixed & (c > hi_a + 1e-12)
         if low.any() or high.any():  # fix every violated bound at once
             fixed |= low | high
-            val[low], val[high] = lo, hi
+            val[low], val[high] = lo_a[low], hi_a[high]
             continue
         mult = gradient(c, lam)  # >= 0 at a lower bound, <= 0 at an upper bound when optimal
-        bad = fixed & (((val == lo) & (mult < -1e-9)) | ((val == hi) & (mult > 1e-9)))
+        bad = fixed & (((val == lo_a) & (mult < -1e-9)) | ((val == hi_a) & (mult > 1e-9)))
         if not bad.any():
             break
         fixed &= ~bad
@@ -434,7 +439,7 @@ def _tridiagonal_active_set(
     g: np.ndarray,
     total: float,
     lo: float,
-    hi: float,
+    hi: float | np.ndarray,
     start: np.ndarray | None = None,
 ) -> np.ndarray:
     """:func:`_active_set` for one group and a tridiagonal ``q`` (``diag``, ``off`` its diagonal
@@ -474,14 +479,14 @@ def _qp(
     m: np.ndarray,
     total: float,
     lo: float,
-    hi: float,
+    hi: float | np.ndarray,
     smooth: float | np.ndarray,
     start: np.ndarray | None = None,
 ) -> tuple[np.ndarray, float]:
     """``min sum m (c - 1)^2 + sum smooth (c[j+1] - c[j])^2`` s.t. ``sum c = total``, ``lo <= c <= hi``
     (``smooth`` a number or one weight per pair of neighbours; ``start`` a nearby solution)."""
     n = m.shape[0]
-    total = float(min(max(total, lo * n), hi * n))
+    total = float(min(max(total, lo * n), float(np.sum(np.broadcast_to(hi, (n,))))))
     wk = np.broadcast_to(np.asarray(smooth, dtype=np.float64), (max(n - 1, 0),)).astype(np.float64)
     diag = 2.0 * np.asarray(m, dtype=np.float64)
     if n > 1:
@@ -527,7 +532,15 @@ def axis_scales(
             f"smooth must hold one weight per pair of neighbouring cells ({n - 1}), got shape {wk.shape}"
         )
     if ratio >= 1:
-        c, e = _qp(resistance, total, 1.0, max(cfg.max_scale, ratio), wk)
+        hi: float | np.ndarray = max(cfg.max_scale, ratio)
+        if cfg.stretch_bound_by_resistance and n > 0:
+            # a cell's bound falls from max_scale (plain) to the ratio itself (the busiest), by its
+            # resistance before the contrast exponent: textured cells are not smeared to the bound
+            r0 = np.clip(resistance - cfg.floor, 0, None)
+            top = float(r0.max())
+            rel = (r0 / top) ** (1.0 / max(cfg.contrast, 1e-9)) if top > 0 else np.zeros(n)
+            hi = np.maximum(ratio, 1.0 + (max(cfg.max_scale, ratio) - 1.0) * (1.0 - rel))
+        c, e = _qp(resistance, total, 1.0, hi, wk)
         return c, (0, 0), e
     lo = min(cfg.min_scale, ratio)
 
