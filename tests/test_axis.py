@@ -149,6 +149,27 @@ class TestEnlargementBound:
         assert s_on[8:56].min() > s_off[8:56].max() and s_on[8:56].max() <= 1.75 + 1e-9
 
 
+class TestCropContrast:
+    def test_a_busy_margin_costs_more_to_crop(self) -> None:
+        """crop_contrast=1 charges a cropped cell by its resistance before sharpening: a margin of
+        moderate structure is cropped less (squeezed instead); a plain margin is still cropped."""
+        top = 10.0
+        busy = np.full(64, 0.01 + top * 0.5**4)  # half the subject's resistance, before contrast 4
+        busy[16:48] = top + 0.01
+        plain = busy.copy()
+        plain[:16] = plain[48:] = 0.01
+        default, linear = AxisConfig(), AxisConfig(crop_contrast=1.0)
+        _, cut_busy_default, _ = axis_scales(busy, 0.5, default)
+        _, cut_busy_linear, _ = axis_scales(busy, 0.5, linear)
+        assert sum(cut_busy_linear) < sum(cut_busy_default)
+        _, cut_plain_default, _ = axis_scales(plain, 0.5, default)
+        _, cut_plain_linear, _ = axis_scales(plain, 0.5, linear)
+        assert sum(cut_plain_linear) == sum(cut_plain_default) > 0
+        assert axis_scales(busy, 0.5, AxisConfig(crop_contrast=4.0))[1] == cut_busy_default  # = contrast
+        with pytest.raises(ValueError, match="crop_contrast"):
+            AxisConfig(crop_contrast=0.0)
+
+
 class TestAxisImportance:
     def test_boxes_and_faces(self) -> None:
         """Columns under a box resist more than the rest; a face box more than an object box."""

@@ -113,6 +113,9 @@ class AxisConfig:
         stretch_bound_by_resistance: when enlarging, each cell's bound falls from ``max_scale``
             (a plain cell) to the ratio itself (the busiest), by its resistance before
             ``contrast``: textured cells (sand, foliage, a trunk) are not smeared to the bound.
+        crop_contrast: the exponent of the resistances in the cost of a cropped cell (``None``:
+            ``contrast``, as for squeezing); 1 charges a crop by the resistance before
+            sharpening, so a margin with some structure (a sign, a hand) costs more to cut.
         face_crop: above ``crop``, the crop bound of an image with a face box (a face the output
             cannot hold gets room from cropping its surroundings instead of being squeezed).
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
@@ -150,6 +153,7 @@ class AxisConfig:
     face_margin_weight: float | None = None
     enlarge_face_margin: float = 0.3
     stretch_bound_by_resistance: bool = False
+    crop_contrast: float | None = None
     face_crop: float = 0.0
 
     def __post_init__(self) -> None:
@@ -162,6 +166,9 @@ class AxisConfig:
                 "enlarge_face_margin must be a fraction >= 0 of a face's width (0: off), "
                 f"got {self.enlarge_face_margin!r}"
             )
+        cc = self.crop_contrast
+        if cc is not None and not (isinstance(cc, (int, float)) and cc > 0):
+            raise ValueError(f"crop_contrast must be an exponent > 0 or None (contrast's), got {cc!r}")
         fmw = self.face_margin_weight
         if fmw is not None and not (isinstance(fmw, (int, float)) and fmw >= 0):
             raise ValueError(f"face_margin_weight must be a weight >= 0 or None (the face's), got {fmw!r}")
@@ -543,11 +550,19 @@ def axis_scales(
         c, e = _qp(resistance, total, 1.0, hi, wk)
         return c, (0, 0), e
     lo = min(cfg.min_scale, ratio)
+    cres = resistance  # what cropping a cell costs
+    if cfg.crop_contrast is not None and cfg.crop_contrast != cfg.contrast and n > 0:
+        # the cost of losing a cell from its resistance with the crop's own exponent (1: the
+        # resistance before sharpening: a moderately busy margin costs more than to squeeze)
+        r0 = np.clip(resistance - cfg.floor, 0, None)
+        top = float(r0.max())
+        if top > 0:
+            cres = top * (r0 / top) ** (cfg.crop_contrast / max(cfg.contrast, 1e-9)) + cfg.floor
 
     def solve(a: int, b: int, near: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         keep = resistance[a : n - b]
         c, e = _qp(keep, total, lo, 1.0, wk[a : max(a, n - b - 1)], near)
-        cut = float(resistance[:a].sum() + resistance[n - b :].sum()) * cfg.crop_cost
+        cut = float(cres[:a].sum() + cres[n - b :].sum()) * cfg.crop_cost
         if cfg.crop_edge > 0:  # a cut through something (important on both sides of it) costs more
             if a > 0:
                 cut += cfg.crop_edge * float(min(resistance[a - 1], resistance[a]))
