@@ -157,38 +157,24 @@ class AxisConfig:
     face_crop: float = 0.0
 
     def __post_init__(self) -> None:
-        if not (isinstance(self.face_crop, (int, float)) and 0 <= self.face_crop < 1):
-            raise ValueError(
-                f"face_crop must be a fraction in [0, 1) of the axis (0: as crop), got {self.face_crop!r}"
-            )
-        if not (isinstance(self.enlarge_face_margin, (int, float)) and self.enlarge_face_margin >= 0):
-            raise ValueError(
-                "enlarge_face_margin must be a fraction >= 0 of a face's width (0: off), "
-                f"got {self.enlarge_face_margin!r}"
-            )
-        cc = self.crop_contrast
-        if cc is not None and not (isinstance(cc, (int, float)) and cc > 0):
-            raise ValueError(f"crop_contrast must be an exponent > 0 or None (contrast's), got {cc!r}")
-        fmw = self.face_margin_weight
-        if fmw is not None and not (isinstance(fmw, (int, float)) and fmw >= 0):
-            raise ValueError(f"face_margin_weight must be a weight >= 0 or None (the face's), got {fmw!r}")
-        if not (isinstance(self.face_margin, (int, float)) and self.face_margin >= 0):
-            raise ValueError(
-                f"face_margin must be a fraction >= 0 of a face's width (0: off), got {self.face_margin!r}"
-            )
-        if not (isinstance(self.crop_edge, (int, float)) and self.crop_edge >= 0):
-            raise ValueError(f"crop_edge must be a weight >= 0 (0: off), got {self.crop_edge!r}")
-        if not (isinstance(self.straight, (int, float)) and self.straight >= 0):
-            raise ValueError(f"straight must be a weight >= 0 (0: off), got {self.straight!r}")
-        if not (isinstance(self.straight_length, (int, float)) and self.straight_length > 0):
-            raise ValueError(
-                f"straight_length must be > 0 (a fraction of the shorter side), got {self.straight_length!r}"
-            )
-        if not (isinstance(self.top_fraction, (int, float)) and 0 < self.top_fraction <= 1):
-            raise ValueError(
-                "top_fraction must be a fraction in (0, 1] of a cell's rows (columns), "
-                f"got {self.top_fraction!r}"
-            )
+        # name -> (test of a number, what it must be, whether None means "as the default")
+        checks: dict[str, tuple[Callable[[float], bool], str, bool]] = {
+            "face_crop": (lambda x: 0 <= x < 1, "a fraction in [0, 1) of the axis (0: as crop)", False),
+            "enlarge_face_margin": (lambda x: x >= 0, "a fraction >= 0 of a face's width (0: off)", False),
+            "crop_contrast": (lambda x: x > 0, "an exponent > 0 or None (contrast's)", True),
+            "face_margin_weight": (lambda x: x >= 0, "a weight >= 0 or None (the face's)", True),
+            "face_margin": (lambda x: x >= 0, "a fraction >= 0 of a face's width (0: off)", False),
+            "crop_edge": (lambda x: x >= 0, "a weight >= 0 (0: off)", False),
+            "straight": (lambda x: x >= 0, "a weight >= 0 (0: off)", False),
+            "straight_length": (lambda x: x > 0, "> 0 (a fraction of the shorter side)", False),
+            "top_fraction": (lambda x: 0 < x <= 1, "a fraction in (0, 1] of a cell's rows (columns)", False),
+        }
+        for name, (ok, what, none_ok) in checks.items():
+            value = getattr(self, name)
+            if value is None and none_ok:
+                continue
+            if not (isinstance(value, (int, float)) and ok(value)):
+                raise ValueError(f"{name} must be {what}, got {value!r}")
 
 
 BANDED = AxisConfig(
@@ -300,8 +286,19 @@ def axis_importance(
         below = np.searchsorted(np.sort(res.reshape(-1)), res, "left")
         res = total * (below / (res.size - 1)) ** cfg.rank
     bx = boxes.detach().to(torch.float64).cpu().numpy().reshape(-1, 4)
+    width = np.diff(edges)
+
+    def overlap(lo: float, hi: float) -> np.ndarray:  # of each cell with [lo, hi] along the axis
+        return np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None)
+
     for i, box in enumerate(bx):
         lo, hi = (box[0], box[2]) if axis == 1 else (box[1], box[3])
+        across_cover = None  # the fraction of each strip the box covers (bands only)
+        if nb > 1:
+            a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
+            across_cover = (
+                np.clip(np.minimum(strips[1:], b) - np.maximum(strips[:-1], a), 0, None) / np.diff(strips)
+            )[:, None]
         face = labels is not None and i < len(labels) and labels[i] == "face"
         if face and cfg.face_margin > 0:  # the whole head: ears and hair beside the face
             grow = cfg.face_margin * (hi - lo)
@@ -309,28 +306,11 @@ def axis_importance(
             if cfg.face_margin_weight is None:
                 lo, hi = wide
             else:  # a band of its own weight beside the face, which keeps its own
-                band = np.clip(np.minimum(edges[1:], wide[1]) - np.maximum(edges[:-1], wide[0]), 0, None)
-                band -= np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None)
-                band = band / np.diff(edges)
-                if nb > 1:
-                    a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
-                    band = (
-                        band[None]
-                        * (
-                            np.clip(np.minimum(strips[1:], b) - np.maximum(strips[:-1], a), 0, None)
-                            / np.diff(strips)
-                        )[:, None]
-                    )
-                res += cfg.face_margin_weight * band
-        cover = np.clip(np.minimum(edges[1:], hi) - np.maximum(edges[:-1], lo), 0, None) / np.diff(edges)
-        if nb > 1:
-            a, b = (box[1], box[3]) if axis == 1 else (box[0], box[2])
-            cover = (
-                cover[None]
-                * (
-                    np.clip(np.minimum(strips[1:], b) - np.maximum(strips[:-1], a), 0, None) / np.diff(strips)
-                )[:, None]
-            )
+                band = (overlap(*wide) - overlap(lo, hi)) / width
+                res += cfg.face_margin_weight * (band if across_cover is None else band[None] * across_cover)
+        cover = overlap(lo, hi) / width
+        if across_cover is not None:
+            cover = cover[None] * across_cover
         res += (cfg.face_weight if face else cfg.box_weight) * cover
     if cfg.contrast != 1.0 and res.max() > 0 and not cfg.per_term:  # sharpen: plain cells give way first
         top = res.max()
@@ -504,6 +484,17 @@ def _qp(
     return c, energy
 
 
+def _unsharpened(resistance: np.ndarray, cfg: AxisConfig, power: float) -> tuple[np.ndarray, float]:
+    """``(rel ** power, top)``: each cell's resistance relative to the largest (``top``) before
+    :func:`axis_importance`'s ``contrast`` exponent (floor removed), to the given power (the
+    inverse of the sharpening for ``power=1``); zeros where every cell is at the floor."""
+    r0 = np.clip(resistance - cfg.floor, 0, None)
+    top = float(r0.max())
+    if top <= 0:
+        return np.zeros_like(r0), top
+    return (r0 / top) ** (power / max(cfg.contrast, 1e-9)), top
+
+
 def axis_scales(
     resistance: np.ndarray, ratio: float, cfg: AxisConfig, smooth: np.ndarray | None = None
 ) -> tuple[np.ndarray, tuple[int, int], float]:
@@ -543,9 +534,7 @@ def axis_scales(
         if cfg.stretch_bound_by_resistance and n > 0:
             # a cell's bound falls from max_scale (plain) to the ratio itself (the busiest), by its
             # resistance before the contrast exponent: textured cells are not smeared to the bound
-            r0 = np.clip(resistance - cfg.floor, 0, None)
-            top = float(r0.max())
-            rel = (r0 / top) ** (1.0 / max(cfg.contrast, 1e-9)) if top > 0 else np.zeros(n)
+            rel = _unsharpened(resistance, cfg, 1.0)[0]
             hi = np.maximum(ratio, 1.0 + (max(cfg.max_scale, ratio) - 1.0) * (1.0 - rel))
         c, e = _qp(resistance, total, 1.0, hi, wk)
         return c, (0, 0), e
@@ -554,10 +543,9 @@ def axis_scales(
     if cfg.crop_contrast is not None and cfg.crop_contrast != cfg.contrast and n > 0:
         # the cost of losing a cell from its resistance with the crop's own exponent (1: the
         # resistance before sharpening: a moderately busy margin costs more than to squeeze)
-        r0 = np.clip(resistance - cfg.floor, 0, None)
-        top = float(r0.max())
+        rel, top = _unsharpened(resistance, cfg, cfg.crop_contrast)
         if top > 0:
-            cres = top * (r0 / top) ** (cfg.crop_contrast / max(cfg.contrast, 1e-9)) + cfg.floor
+            cres = top * rel + cfg.floor
 
     def solve(a: int, b: int, near: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         keep = resistance[a : n - b]
