@@ -93,6 +93,17 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
     return value
 
 
+def _check_mesh_pair(mesh_in: Any, mesh_out: Any) -> None:
+    """Both are meshes (:func:`_check_mesh`) on the same grid."""
+    _check_mesh(mesh_in, "mesh_in")
+    _check_mesh(mesh_out, "mesh_out")
+    if mesh_in.grid != mesh_out.grid:
+        raise ShapeError(
+            f"mesh_in and mesh_out must have the same grid, got {mesh_in.grid} and {mesh_out.grid}; "
+            "build both with the same grid=(U, V)"
+        )
+
+
 def _check_mesh(mesh: Any, name: str) -> Mesh:
     if not isinstance(mesh, Mesh):
         raise TypeError(
@@ -496,13 +507,7 @@ def geometric_loss(
         >>> geometric_loss(m_in, Mesh(m_in.vertices * 0.5, (8, 8)), beta_u, beta_v).item()
         0.0
     """
-    _check_mesh(mesh_in, "mesh_in")
-    _check_mesh(mesh_out, "mesh_out")
-    if mesh_in.grid != mesh_out.grid:
-        raise ShapeError(
-            f"mesh_in and mesh_out must have the same grid, got {mesh_in.grid} and {mesh_out.grid}; "
-            "build both with the same grid=(U, V)"
-        )
+    _check_mesh_pair(mesh_in, mesh_out)
     reduction = check_choice(reduction, _MESH_REDUCTIONS, "reduction")
     u, v = mesh_in.grid
     check_tensor(beta_u, "beta_u")
@@ -644,13 +649,7 @@ def axis_loss(mesh_in: Mesh, mesh_out: Mesh, *, straight: float = 1.0, reduction
         >>> round(axis_loss(src, tgt.deform(motion)).item(), 3)
         0.765
     """
-    _check_mesh(mesh_in, "mesh_in")
-    _check_mesh(mesh_out, "mesh_out")
-    if mesh_in.grid != mesh_out.grid:
-        raise ShapeError(
-            f"mesh_in and mesh_out must have the same grid, got {mesh_in.grid} and {mesh_out.grid}; "
-            "build both with the same grid=(U, V)"
-        )
+    _check_mesh_pair(mesh_in, mesh_out)
     batches = [mesh_in.batch_size, mesh_out.batch_size]
     b = max(batches)
     if any(n not in (1, b) for n in batches):

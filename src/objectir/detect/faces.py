@@ -113,18 +113,21 @@ class FaceDetector:
                     )
             else:
                 path = os.path.join(root or "", f"haarcascade_{c}.xml")
-            if c not in BUNDLED_CASCADES and (root is None or not os.path.isfile(path)):
-                found = (
-                    sorted(f[12:-4] for f in os.listdir(root) if f.startswith("haarcascade_")) if root else []
-                )
-                if not found:
-                    raise ImportError(
-                        f"this OpenCV ({getattr(cv2, '__version__', '?')}) ships no Haar cascades; "
-                        f"{_CV2_HINT}"
+                if root is None or not os.path.isfile(path):
+                    found = (
+                        sorted(f[12:-4] for f in os.listdir(root) if f.startswith("haarcascade_"))
+                        if root
+                        else []
                     )
-                raise ValueError(
-                    f"cascades: unknown cascade {c!r}; available: {', '.join(found + list(BUNDLED_CASCADES))}"
-                )
+                    if not found:
+                        raise ImportError(
+                            f"this OpenCV ({getattr(cv2, '__version__', '?')}) ships no Haar cascades; "
+                            f"{_CV2_HINT}"
+                        )
+                    raise ValueError(
+                        f"cascades: unknown cascade {c!r}; available: "
+                        f"{', '.join(found + list(BUNDLED_CASCADES))}"
+                    )
             clf = cv2.CascadeClassifier(path)
             if clf.empty():  # pragma: no cover - a corrupt install
                 raise ImportError(f"OpenCV could not load {path}; reinstall it: {_CV2_HINT}")
