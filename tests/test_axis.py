@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 import torch
@@ -305,6 +307,90 @@ class TestSolveAxisMesh:
         a = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))
         b = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))
         assert torch.equal(a[0].vertices, b[0].vertices) and torch.equal(a[1].vertices, b[1].vertices)
+
+
+def _banner(h: int = 64, w: int = 128) -> torch.Tensor:
+    """Plain grey rows above and below a textured band (rows 16 to 48) holding a wide object."""
+    g = torch.Generator().manual_seed(1)
+    img = torch.full((1, 3, h, w), 0.5)
+    img[..., 16:48, :] = 0.4 + 0.2 * torch.rand(1, 3, 32, w, generator=g)
+    img[..., 16:48, 8:120] = torch.rand(1, 3, 32, 112, generator=g)
+    return img
+
+
+class TestZoom:
+    BOX = torch.tensor([[8.0, 16.0, 120.0, 48.0]])  # too wide to keep its width in plain columns
+
+    def _aspect_error(self, src: Mesh, tgt: Mesh) -> float:
+        box = objectir.map_boxes(self.BOX.to(torch.float64), src, tgt)[0]
+        return abs(math.log(float(box[2] - box[0]) / float(box[3] - box[1]) / 3.5))
+
+    def test_crops_plain_rows_and_keeps_the_object(self) -> None:
+        """Enlarging the width, the image is zoomed (rows scaled alike, plain rows cut at the top
+        and bottom) so the object keeps its shape better than with whole columns alone."""
+        img, out = _banner(), (64, 192)
+        src, tgt, info = solve_axis_mesh(img, self.BOX, out, AxisConfig(zoom=1.2))
+        s0, t0, _ = solve_axis_mesh(img, self.BOX, out, AxisConfig())
+        assert tgt.size == out and not bool(tgt.folded().any()) and not bool(src.folded().any())
+        z = float(info["zoom"])
+        left, right, top, bottom = info["crop"]
+        assert 1.0 < z <= 1.2 + 1e-9 and left == right == 0.0
+        assert top <= 16 + 1e-6 and bottom <= 16 + 1e-6 and top + bottom > 0
+        ys, yt = src.vertices[0, :, 0, 1].numpy(), tgt.vertices[0, :, 0, 1].numpy()
+        assert np.allclose(np.diff(yt) / np.diff(ys), z)  # every row scaled by the zoom
+        assert (src.vertices[0, 0, :, 0].numpy() == t0.vertices[0, 0, :, 0].numpy()).sum() < 65
+        assert self._aspect_error(src, tgt) < self._aspect_error(s0, t0) - 0.05
+        f = mesh_point_map(src, tgt)
+        assert cross_axis_stretch(f, (64, 128), (1.0, 1.5))[0] == pytest.approx(math.log(z), abs=1e-3)
+
+    def test_never_cuts_a_face(self) -> None:
+        """A face (and a quarter of its height beyond it) is kept in the window."""
+        img = _banner()
+        face = torch.tensor([[56.0, 2.0, 72.0, 18.0]])
+        _, _, free = solve_axis_mesh(img, self.BOX, (64, 192), AxisConfig(zoom=1.2))
+        boxes, labels = torch.cat([self.BOX, face]), ["object", "face"]
+        _, _, info = solve_axis_mesh(img, boxes, (64, 192), AxisConfig(zoom=1.2), labels=labels)
+        assert free["crop"][2] > 2.0  # without the face the top would be cut ...
+        assert info["crop"][2] == 0.0  # ... with it, only the bottom
+
+    def test_height_enlargement_crops_columns(self) -> None:
+        """A taller output zooms and cuts columns at the sides; the columns scale alike."""
+        img = _banner().transpose(-1, -2)  # plain columns left and right
+        src, tgt, info = solve_axis_mesh(img, self.BOX[:, [1, 0, 3, 2]], (192, 64), AxisConfig(zoom=1.2))
+        left, right, top, bottom = info["crop"]
+        assert tgt.size == (192, 64) and top == bottom == 0.0 and left + right > 0
+        xs, xt = src.vertices[0, 0, :, 0].numpy(), tgt.vertices[0, 0, :, 0].numpy()
+        assert np.allclose(np.diff(xt) / np.diff(xs), float(info["zoom"]))
+
+    @pytest.mark.parametrize("out", [(64, 64), (48, 192), (64, 128), (32, 100)])
+    def test_only_one_axis_enlarged(self, out: tuple[int, int]) -> None:
+        """Reductions, two-axis changes and no change are not zoomed: the meshes are those of zoom=1."""
+        img = _banner()
+        a = solve_axis_mesh(img, self.BOX, out, AxisConfig(zoom=1.2))
+        b = solve_axis_mesh(img, self.BOX, out, AxisConfig())
+        assert torch.equal(a[0].vertices, b[0].vertices) and torch.equal(a[1].vertices, b[1].vertices)
+        assert "zoom" not in a[2]
+
+    def test_costly_cut_is_not_taken(self) -> None:
+        """With a prohibitive zoom_cost no row is cut: the meshes are those of zoom=1."""
+        img = _banner()
+        a = solve_axis_mesh(img, self.BOX, (64, 192), AxisConfig(zoom=1.2, zoom_cost=1e6))
+        b = solve_axis_mesh(img, self.BOX, (64, 192), AxisConfig())
+        assert a[2]["zoom"] == 1.0 and torch.equal(a[1].vertices, b[1].vertices)
+        assert torch.equal(a[0].vertices, b[0].vertices)
+
+    @pytest.mark.parametrize(("key", "bad"), [("zoom", 0.9), ("zoom", "2"), ("zoom_cost", -1.0)])
+    def test_rejects_bad_options(self, key: str, bad: object) -> None:
+        with pytest.raises(ValueError, match=key):
+            AxisConfig(**{key: bad})
+
+    def test_retarget_exact_size(self) -> None:
+        """Through retarget: exact size, deterministic, finite."""
+        img = (_banner()[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+        r = objectir.Retargeter(axis=AxisConfig(zoom=1.2))
+        a = objectir.retarget(img, 1.5, boxes=self.BOX.numpy(), retargeter=r)
+        b = objectir.retarget(img, 1.5, boxes=self.BOX.numpy(), retargeter=r)
+        assert a.shape == (64, 192, 3) and np.array_equal(a, b)
 
 
 class TestRetargetAxis:

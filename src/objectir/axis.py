@@ -118,6 +118,14 @@ class AxisConfig:
             sharpening, so a margin with some structure (a sign, a hand) costs more to cut.
         face_crop: above ``crop``, the crop bound of an image with a face box (a face the output
             cannot hold gets room from cropping its surroundings instead of being squeezed).
+        zoom: above 1, when one axis is enlarged the whole image may also be scaled up by up to
+            this factor (both axes alike) and the other axis cropped back to its size (rows cut
+            at the top and bottom for a wider output): the enlarged axis then needs less
+            stretch. The zoom and the window are chosen by energy: the stretch energy of the
+            enlarged axis at the smaller ratio plus ``zoom_cost`` times the resistance of the
+            cut cells; a face is never cut. 1 turns it off.
+        zoom_cost: the cost of a cut cell of the kept axis (relative to its resistance) in the
+            choice of the zoom.
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
             for a height change), this fraction of them: small, a small object (a kite, a
             person far away) counts as much as one that fills the column.
@@ -155,10 +163,14 @@ class AxisConfig:
     stretch_bound_by_resistance: bool = False
     crop_contrast: float | None = None
     face_crop: float = 0.0
+    zoom: float = 1.0
+    zoom_cost: float = 1.0
 
     def __post_init__(self) -> None:
         # name -> (test of a number, what it must be, whether None means "as the default")
         checks: dict[str, tuple[Callable[[float], bool], str, bool]] = {
+            "zoom": (lambda x: x >= 1, "a scale >= 1 (1: off)", False),
+            "zoom_cost": (lambda x: x >= 0, "a weight >= 0", False),
             "face_crop": (lambda x: 0 <= x < 1, "a fraction in [0, 1) of the axis (0: as crop)", False),
             "enlarge_face_margin": (lambda x: x >= 0, "a fraction >= 0 of a face's width (0: off)", False),
             "crop_contrast": (lambda x: x > 0, "an exponent > 0 or None (contrast's)", True),
@@ -736,6 +748,7 @@ def solve_axis_mesh(
         return _banded_mesh(image, boxes, out_size, cfg, labels, importance, saliency)
     axes = {}
     segments = None
+    zoomed = None  # (kept axis, window start, window end) when zoom took effect
     for axis, (n_in, n_out) in ((1, (w, w2)), (0, (h, h2))):
         if n_in == n_out:
             axes[axis] = (torch.linspace(0, n_in, cfg.lines + 1, dtype=torch.float64),) * 2
@@ -754,19 +767,94 @@ def solve_axis_mesh(
                 segments = straight_lines(image, cfg.straight_length)
             smooth = cfg.smooth + _straight_weights(segments, axis, n_in, cfg.cells, cfg.straight * res.max())
             info["straight_lines"] = int(segments.shape[0])
-        scales, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg, smooth)
+        kept = 1 - axis
+        if cfg.zoom > 1 and n_out > n_in and (h, w)[kept] == (h2, w2)[kept]:
+            # enlarging one axis: scale the whole image up a little and crop the other axis back
+            scales, (za, zb) = _zoom(
+                image, boxes, axis, res, n_out / n_in, cfg, smooth, labels, importance, saliency
+            )
+            n_kept = (h, w)[kept]
+            kcell = n_kept / cfg.cells
+            zoomed = (kept, za * kcell, n_kept - zb * kcell)
+            info["zoom"] = cfg.cells / (cfg.cells - za - zb)
+            ca = cb = 0
+        else:
+            scales, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg, smooth)
         cell = n_in / cfg.cells
         start, end = ca * cell, n_in - cb * cell
         # the kept cells were solved in units of an input cell; rescale to the kept window
         axes[axis] = _lines(start, end, scales, n_out, cfg.cells)
         crop[2 * (1 - axis)], crop[2 * (1 - axis) + 1] = start, n_in - end
         info[f"scales_{'x' if axis == 1 else 'y'}"] = scales.tolist()
+    if zoomed is not None:
+        kept, start, end = zoomed
+        n_kept = (h, w)[kept]
+        axes[kept] = (
+            torch.linspace(start, end, cfg.lines + 1, dtype=torch.float64),
+            torch.linspace(0, n_kept, cfg.lines + 1, dtype=torch.float64),
+        )
+        crop[2 * (1 - kept)], crop[2 * (1 - kept) + 1] = start, n_kept - end
     (sx, dx), (sy, dy) = axes[1], axes[0]
     src = torch.stack(torch.meshgrid(sx, sy, indexing="xy"), -1)[None]
     dst = torch.stack(torch.meshgrid(dx, dy, indexing="xy"), -1)[None]
     dt = image.dtype if image.dtype in (torch.float32, torch.float64) else torch.float32
     info["crop"] = crop
     return Mesh(src.to(dt), (h, w)), Mesh(dst.to(dt), (h2, w2)), info
+
+
+def _zoom(
+    image: Tensor,
+    boxes: Tensor,
+    axis: int,
+    res: np.ndarray,
+    ratio: float,
+    cfg: AxisConfig,
+    smooth: np.ndarray | None,
+    labels: list[str] | None,
+    importance: Tensor | None,
+    saliency: Tensor | None,
+) -> tuple[np.ndarray, tuple[int, int]]:
+    """The zoom of an enlargement along ``axis`` (``cfg.zoom``): the cell scales of the enlarged
+    axis and the cells ``(start, end)`` cut from the ends of the other one.
+
+    A cut of ``k`` of the other axis's ``N`` cells zooms the image by ``z = N / (N - k)``; the
+    enlarged axis is then solved at ``ratio / z`` (its bound ``max_scale`` still holds for the
+    output) and the cut is charged ``zoom_cost`` times the resistance of the cut cells (the best
+    window of the ``k + 1``). Windows that cut a face (or the quarter of its height beyond it,
+    hair and chin) are not taken. The least total energy wins; ``k = 0`` is no zoom.
+    """
+    kept = 1 - axis
+    n = cfg.cells
+    n_kept = float(image.shape[-1] if kept == 1 else image.shape[-2])
+    rk = axis_importance(image, boxes, kept, cfg, labels=labels, importance=importance, saliency=saliency)
+    csum = np.concatenate([[0.0], np.cumsum(rk)])
+    spans = []
+    bx = boxes.detach().to(torch.float64).cpu().numpy().reshape(-1, 4)
+    for i, box in enumerate(bx):
+        if labels is not None and i < len(labels) and labels[i] == "face":
+            lo, hi = (box[0], box[2]) if kept == 1 else (box[1], box[3])
+            grow = 0.25 * (hi - lo)
+            spans.append((max(0.0, lo - grow), min(n_kept, hi + grow)))
+    cell = n_kept / n
+    kmax = math.floor(n * (1.0 - 1.0 / min(cfg.zoom, ratio)) + 1e-9)
+    best: tuple[float, np.ndarray, tuple[int, int]] | None = None
+    for k in range(kmax + 1):
+        cuts = [  # equal cuts: the most central window
+            (round(float(csum[a] + csum[n] - csum[n - k + a]), 9), abs(2 * a - k), a)
+            for a in range(k + 1)
+            if all(a * cell <= lo + 1e-9 and hi <= (n - k + a) * cell + 1e-9 for lo, hi in spans)
+        ]
+        if not cuts:
+            break  # a smaller window holds the faces no better
+        cut, _, a = min(cuts)
+        z = n / (n - k)
+        zcfg = dataclasses.replace(cfg, max_scale=max(cfg.max_scale / z, ratio / z))
+        scales, _, e = axis_scales(res, ratio / z, zcfg, smooth)
+        total = e + cfg.zoom_cost * cut
+        if best is None or total < best[0] - 1e-12:
+            best = (total, scales, (a, k - a))
+    assert best is not None  # k = 0 cuts nothing and always fits
+    return best[1], best[2]
 
 
 def _banded_mesh(
