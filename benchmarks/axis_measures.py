@@ -7,7 +7,9 @@ Over the 37 photos of ``../shared/data/retarget-dev`` with annotated boxes, at t
   ``objectir study make --axis``): the mean per-image distortion error of the annotated boxes
   mapped through the meshes (clipped to the output, as ``objectir eval`` scores a crop), with the
   annotated boxes given (``hand``) and with the method's own detection (``det``), and the mean
-  fraction of the input width cropped (``lost``);
+  fraction of the input's area cropped (``lost``; the width for a width reduction, the height
+  for a zoomed enlargement) and the mean cross-axis stretch (``stretch hand`` / ``stretch det``,
+  :func:`objectir.evaluation.cross_axis_stretch`, the issue's bar: 0.10);
 - with ``--teacher``: the same error for the box-only axis method (a flat image, so boxes are all
   it sees) on 64 columns without and with its crop, for its resampling onto the 8 x 8 grid
   (``objectir.train.axis_target``, the retrained network's distillation target) and for plain
@@ -38,6 +40,7 @@ from net import DATA, load  # noqa: E402
 import objectir  # noqa: E402
 from objectir import Mesh, distortion_error, map_boxes  # noqa: E402
 from objectir.axis import AxisConfig, solve_axis_mesh  # noqa: E402
+from objectir.evaluation.measures import cross_axis_stretch, mesh_point_map  # noqa: E402
 from objectir.evaluation.study import _axis_arg  # noqa: E402
 from objectir.retarget import target_size  # noqa: E402
 from objectir.train import axis_target  # noqa: E402
@@ -54,16 +57,26 @@ def variants(items: list[dict], specs: list[str], ratios: list[float]) -> None:
     rts = {"default": objectir.Retargeter(), **{s: objectir.Retargeter(axis=_axis_arg(s)) for s in specs}}
     for name, rt in rts.items():
         for ratio in ratios:
-            res: dict[str, list[float]] = {"hand": [], "det": [], "lost": []}
+            res: dict[str, list[float]] = {
+                "hand": [],
+                "det": [],
+                "lost": [],
+                "stretch hand": [],
+                "stretch det": [],
+            }
             for it in items:
-                w = it["image"].shape[1]
+                h, w = it["image"].shape[:2]
                 b64 = torch.as_tensor(it["boxes"], dtype=torch.float64)
                 for key, given in (("hand", it["boxes"]), ("det", None)):
                     o = objectir.retarget(it["image"], ratio, boxes=given, retargeter=rt, return_result=True)
                     res[key].append(_de(b64, o.source_mesh, o.target_mesh, o.size))
-                    if key == "det":
-                        xs = o.source_mesh.vertices[0, ..., 0]
-                        res["lost"].append(1 - float(xs.max() - xs.min()) / w)
+                    fmap = mesh_point_map(o.source_mesh, o.target_mesh)
+                    pair = (o.size[0] / h, o.size[1] / w)
+                    res[f"stretch {key}"].append(cross_axis_stretch(fmap, (h, w), pair)[0])
+                    if key == "det":  # the fraction of the input's area cropped
+                        xs, ys = o.source_mesh.vertices[0, ..., 0], o.source_mesh.vertices[0, ..., 1]
+                        kept = float(xs.max() - xs.min()) * float(ys.max() - ys.min()) / (w * h)
+                        res["lost"].append(max(0.0, 1 - kept))
             print(f"{name} at {ratio}: " + ", ".join(f"{k} {np.mean(v):.4f}" for k, v in res.items()))
 
 
