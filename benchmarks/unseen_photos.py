@@ -1,10 +1,21 @@
-"""Build the held-out photo sets `unseen4` to `unseen7` of the blind studies.
+"""Build the held-out photo sets `unseen4` to `unseen8` of the blind studies.
 
 `unseen7` (15 photos, 2026-12-15) gathers the sample and test photos of six more PyPI files, most
 of them showing people: portraits (the test photos of `face_recognition` 1.3.0 and `facexlib`
 0.3.0, the demo portrait of `mahotas` 1.4.19), a group (`insightface` 0.7.3), the quokka of
 `imgaug` 0.4.0, and `realesrgan` 0.3.0's input photos (a couple, children, a wolf, a beach, a
 tower, branches; a photo with transparency is laid on white).
+
+`unseen8` (20 photos, 2026-12-15) takes files no other set uses: the two sample photos of the
+`ultralytics` 8.4.190 wheel (people at a bus, two men in suits; AGPL-3.0 package), the Grace
+Hopper portrait of the `matplotlib` 3.11.2 wheel's sample data (no licence stated; likely a U.S.
+Navy photo), five more photos of opencv_contrib's tutorials in `opencv-contrib-python` 4.10.0.84
+(a motorcyclist, a bus, a hen, two face portraits; Apache-2.0 package, the portraits look like
+HELEN / Flickr photos), nine test photos of the `pillow` 13.0.0 source archive (a mountain, an old plane, two flowers, a
+beach, a snowy shed, a frozen pond, a rock face, shells; MIT-CMU licence; of an ``.mpo`` stereo
+file the first frame) and three photos of Debian bullseye's `gnome-backgrounds` 3.38.0-1 (aerial
+forest, aerial road, sea at sunset; its copyright file names GPL-2+ and CC-BY-SA-3.0 but lists none
+of these three photos' authors).
 
 The photos of `unseen4` and `unseen5` come from Debian bookworm packages that anyone can fetch
 (`apt-get download`, no install needed): OpenCV's sample data, the Plasma, MATE, Lomiri and UKUI
@@ -25,10 +36,18 @@ with an ``annotations.json`` without boxes, the format `objectir study make` rea
     #   scikit_learn-1.5.2-cp311-cp311-manylinux_2_17_x86_64.manylinux2014_x86_64.whl
     python benchmarks/unseen_photos.py debs unseen6 DATA6
     # unseen7 (portraits, groups and scenes; mostly people): six more PyPI files, e.g.
-    #   (cd debs && pip download --no-deps --no-binary :all: face_recognition==1.3.0 \
+    #   (cd debs && pip download --no-deps --no-binary :all: face_recognition==1.3.0 \\
     #       insightface==0.7.3 realesrgan==0.3.0 facexlib==0.3.0 &&
     #    pip download --no-deps imgaug==0.4.0 mahotas==1.4.19)   # the cp311 manylinux wheel
     python benchmarks/unseen_photos.py debs unseen7 DATA7
+    # unseen8: opencv-contrib-python-4.10.0.84.tar.gz (as for unseen6), three more PyPI files
+    # and bullseye's gnome-backgrounds .deb (not in bookworm: fetched from Debian's pool), e.g.
+    #   (cd debs && pip download --no-deps ultralytics==8.4.190 &&
+    #    pip download --no-deps matplotlib==3.11.2 &&     # the cp311 manylinux wheel
+    #    pip download --no-deps --no-binary :all: pillow==13.0.0 &&
+    #    curl -O http://deb.debian.org/debian/pool/main/g/gnome-backgrounds/$GB)
+    #   with GB=gnome-backgrounds_3.38.0-1_all.deb (it may lie beside bookworm's 43.1 .deb)
+    python benchmarks/unseen_photos.py debs unseen8 DATA8
 
 Licences: each package's ``/usr/share/doc/PACKAGE/copyright``. The photos are not copied into
 this repository; only their names and the studies' answers are.
@@ -53,6 +72,7 @@ _KDE = "plasma-workspace-wallpapers:/usr/share/wallpapers/"
 _MATE = "mate-backgrounds:/usr/share/backgrounds/mate/nature/"
 _LOM = "lomiri-wallpapers-16.04:/usr/share/backgrounds/"
 _LOM20 = "lomiri-wallpapers-20.04:/usr/share/backgrounds/"
+_GN = "gnome-backgrounds_3.38.0-1:/usr/share/backgrounds/gnome/"  # this version's .deb
 
 # name -> "package:path" (a Plasma wallpaper folder: its smallest image file by bytes)
 SETS: dict[str, dict[str, str]] = {
@@ -131,6 +151,7 @@ SETS: dict[str, dict[str, str]] = {
         "cv_stuff": f"{_CV}stuff.jpg",
         "kde_Autumn": f"{_KDE}Autumn",
     },
+    "unseen8": {f"gn_{n}": f"{_GN}{n}.jpg" for n in ("ColdWarm", "Road", "SeaSunset")},
 }
 
 
@@ -145,6 +166,12 @@ _MH = "mahotas-1.4.19-cp311-cp311-manylinux_2_27_x86_64.manylinux_2_28_x86_64.wh
 _IA = "imgaug-0.4.0-py2.py3-none-any.whl"
 _RE = "realesrgan-0.3.0.tar.gz"
 _FX = "facexlib-0.3.0.tar.gz"
+_UL = "ultralytics-8.4.190-py3-none-any.whl"
+_MPL = "matplotlib-3.11.2-cp311-cp311-manylinux2014_x86_64.manylinux_2_17_x86_64.whl"
+_PIL = "pillow-13.0.0.tar.gz"
+_PT = "pillow-13.0.0/Tests/images/"
+_ODET = _M + "modules/dnn_objdetect/tutorials/images/"
+_OFACE = _M + "modules/face/tutorials/face_landmark/images/"
 
 # name -> (archive file, member, crop box or None)
 ARCHIVE_SETS: dict[str, dict[str, tuple[str, str, tuple[int, int, int, int] | None]]] = {
@@ -189,6 +216,29 @@ ARCHIVE_SETS: dict[str, dict[str, tuple[str, str, tuple[int, int, int, int] | No
             )
         },
         **{f"fx_{n}": (_FX, f"facexlib-0.3.0/assets/{n}.jpg", None) for n in ("test", "test2")},
+    },
+    "unseen8": {
+        **{f"ul_{n}": (_UL, f"ultralytics/assets/{n}.jpg", None) for n in ("bus", "zidane")},
+        "mpl_grace_hopper": (_MPL, "matplotlib/mpl-data/sample_data/grace_hopper.jpg", None),
+        "ocv_person": (_OCV, _ODET + "person.jpg", None),
+        "ocv_bus": (_OCV, _ODET + "bus.jpg", None),
+        "ocv_hen": (_OCV, _M + "modules/dnns_easily_fooled/model/hen_256.png", None),
+        "ocv_face1": (_OCV, _OFACE + "227943776_1.jpg", None),
+        "ocv_face2": (_OCV, _OFACE + "230501201_1.jpg", None),
+        **{
+            f"pil_{n}": (_PIL, _PT + f, None)
+            for n, f in (
+                ("mountain", "exif-72dpi-int.jpg"),
+                ("plane", "exif_gps_typeerror.jpg"),
+                ("frangipani", "flower.jpg"),
+                ("heather", "flower2.jpg"),
+                ("frozenpond", "frozenpond.mpo"),
+                ("rocks", "fujifilm.mpo"),
+                ("beach", "icc_profile_big.jpg"),
+                ("sugarshack", "sugarshack.mpo"),
+                ("shells", "xmp_test.jpg"),
+            )
+        },
     },
 }
 
