@@ -11,11 +11,11 @@ tower, branches; a photo with transparency is laid on white).
 Hopper portrait of the `matplotlib` 3.11.2 wheel's sample data (no licence stated; likely a U.S.
 Navy photo), five more photos of opencv_contrib's tutorials in `opencv-contrib-python` 4.10.0.84
 (a motorcyclist, a bus, a hen, two face portraits; Apache-2.0 package, the portraits look like
-HELEN / Flickr photos), nine test photos of the `pillow` 13.0.0 source archive (a mountain, an old plane, two flowers, a
-beach, a snowy shed, a frozen pond, a rock face, shells; MIT-CMU licence; of an ``.mpo`` stereo
-file the first frame) and three photos of Debian bullseye's `gnome-backgrounds` 3.38.0-1 (aerial
-forest, aerial road, sea at sunset; its copyright file names GPL-2+ and CC-BY-SA-3.0 but lists none
-of these three photos' authors).
+HELEN / Flickr photos), nine test photos of the `pillow` 13.0.0 source archive (a mountain, an
+old plane, two flowers, a beach, a snowy shed, a frozen pond, a rock face, shells; MIT-CMU
+licence; of an ``.mpo`` stereo file the first frame) and three photos of Debian bullseye's
+`gnome-backgrounds` 3.38.0-1 (aerial forest, aerial road, sea at sunset; its copyright file names
+GPL-2+ and CC-BY-SA-3.0 but lists none of these three photos' authors).
 
 The photos of `unseen4` and `unseen5` come from Debian bookworm packages that anyone can fetch
 (`apt-get download`, no install needed): OpenCV's sample data, the Plasma, MATE, Lomiri and UKUI
