@@ -111,8 +111,10 @@ for name in ("photo.jpg", "sample.jpg"):
     print(f"check-wheel: {name} {img.shape} -> numpy {out.shape}, PIL {pil_out.size}", file=sys.stderr)
 
 # the face cascade objectir ships (package data) loads from the installed package
-from objectir.detect import BUNDLED_CASCADES, FaceDetector
+from objectir.detect import BUNDLED_CASCADES, FaceDetector, MTCNNFaceDetector
 assert FaceDetector(cascades=BUNDLED_CASCADES).cascades == BUNDLED_CASCADES
+# and so do the MTCNN weights (objectir/data/mtcnn.pt): a flat image has no face
+assert len(MTCNNFaceDetector()(torch.full((1, 3, 64, 64), 0.5))[0]) == 0
 
 t_out = objectir.retarget(torch.rand(1, 3, 240, 320), 0.5)    # (B, C, H, W) float in [0, 1]
 assert isinstance(t_out, torch.Tensor), type(t_out)

@@ -5,7 +5,8 @@ boxes, a detector finds them: by default :class:`SaliencyDetector`, which needs 
 weights. Real detectors plug in through :class:`YOLODetector` (Ultralytics, ``pip install
 objectir[yolo]``), :class:`TorchvisionDetector` (any torchvision-style detection model) or any callable
 returning boxes; :class:`FaceDetector` adds OpenCV's bundled face cascades (``pip install
-objectir[opencv]``).
+objectir[opencv]``) and :class:`MTCNNFaceDetector` the MTCNN face detector (weights bundled, pure
+torch).
 
 Convention:
     Images are ``(B, C, H, W)`` floating tensors in [0, 1]. Boxes are ``[x1, y1, x2, y2]`` in
@@ -34,6 +35,7 @@ from ._base import (
 )
 from .adapters import TorchvisionDetector, YOLODetector
 from .faces import BUNDLED_CASCADES, CombinedDetector, FaceDetector
+from .mtcnn import MTCNNFaceDetector
 from .saliency import SALIENCY_METHODS, SaliencyDetector, box_iou, importance_map, saliency_map
 
 __all__ = [
@@ -43,6 +45,7 @@ __all__ = [
     "Detections",
     "Detector",
     "FaceDetector",
+    "MTCNNFaceDetector",
     "SaliencyDetector",
     "TorchvisionDetector",
     "YOLODetector",
