@@ -12,6 +12,7 @@ those whose outputs differ by more than ``--threshold`` grey levels on average (
 Usage (from the repository root)::
 
     python benchmarks/changed_photos.py DATA OUT --axis max_scale=6 --ratios 1.5 [--threshold 0.5]
+    python benchmarks/changed_photos.py DATA OUT --faces mtcnn --ratios 0.5,1.5
 """
 
 from __future__ import annotations
@@ -37,7 +38,8 @@ def main() -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("data", type=Path, help="folder with annotations.json and its images")
     p.add_argument("out", type=Path, help="output prefix: OUT_<ratio>/ is written per ratio")
-    p.add_argument("--axis", required=True, help="the variant (objectir study make --axis syntax)")
+    p.add_argument("--axis", default=None, help="the variant (objectir study make --axis syntax)")
+    p.add_argument("--faces", default=None, help="the variant's face detector (objectir study make --faces)")
     p.add_argument("--ratios", default="0.5", help="comma-separated width ratios")
     p.add_argument("--threshold", type=float, default=0.5, help="mean absolute difference, grey levels")
     args = p.parse_args()
@@ -47,7 +49,11 @@ def main() -> None:
     for o in outs.values():
         if o.exists() and any(o.iterdir()):
             raise SystemExit(f"{o} is not empty; choose a new OUT")
-    variant = objectir.Retargeter(axis=_axis_arg(args.axis))
+    if args.axis is None and args.faces is None:
+        raise SystemExit("give the variant: --axis OPTIONS and/or --faces NAME")
+    variant = objectir.Retargeter(
+        axis=None if args.axis is None else _axis_arg(args.axis), faces=args.faces or True
+    )
     ann = json.loads((args.data / "annotations.json").read_text())
     keep: dict[float, list[dict]] = {r: [] for r in ratios}
     for im in ann["images"]:

@@ -8,7 +8,8 @@ Times, per width ratio (0.5 and 1.5) and torch thread count (1 and 2, ``--thread
 - ``solver``: ``method="solver"`` with the annotated boxes (the paper's objective, per image);
 - the parts of the default path (``info["time_detect"/"time_mesh"/"time_warp"]``);
 - ``axis[OPTIONS]``: with ``--axis OPTIONS``, ``retarget(img, r)`` with that variant of the axis
-  method (``objectir study make --axis``'s syntax);
+  method (``objectir study make --axis``'s syntax); ``faces[NAME]``: with ``--faces NAME``, with
+  that face detector (``Retargeter(faces=NAME)``);
 - the **floor**: one ``F.interpolate(..., antialias=True)`` to the same size, the least any
   resize costs, timed alternately with the methods so that load on a shared machine hits both.
 
@@ -66,8 +67,16 @@ def main() -> None:
         help="also time a variant of the axis method (as `objectir study make --axis`: 'banded', "
         "'banded,texture=true', ...); repeatable",
     )
+    p.add_argument(
+        "--faces",
+        action="append",
+        default=[],
+        metavar="NAME",
+        help="also time the default with another face detector (Retargeter(faces=NAME): mtcnn, cascades)",
+    )
     args = p.parse_args()
     variants = {f"axis[{a}]": objectir.Retargeter(axis=_axis_arg(a)) for a in args.axis}
+    variants.update({f"faces[{f}]": objectir.Retargeter(faces=f) for f in args.faces})
     img, boxes = _load(args.data)
     t_img = torch.as_tensor(img.copy()).permute(2, 0, 1)[None].float() / 255
     print(f"machine: {_machine()}; torch {torch.__version__}; image {img.shape[1]}x{img.shape[0]}")

@@ -9,6 +9,8 @@ min_size=0.1, expand=1.3)``). This script reports, on the dev set's annotations:
   detector finds);
 - the detections on images without an annotated face (false positives are protected too);
 - the median time per photo with ``torch.get_num_threads()`` threads and OpenCV on one thread;
+- with ``--faces mtcnn`` (``--faces cascades``), the same for the axis method's MTCNN detector
+  (the cascades);
 - with ``--cascades``, the same for another cascade list (``FaceDetector``'s names), e.g.
   ``--cascades frontalface_alt2`` for the Haar cascade alone (the default before 2026-12-15);
   ``--max-side`` and ``--min-size`` change the working size and the smallest face.
@@ -19,6 +21,7 @@ held-out sets of ``benchmarks/unseen_photos.py``), to be checked by eye.
 Usage (from the repository root)::
 
     python benchmarks/faces.py [--data ../shared/data/retarget-dev] [--cascades A,B]
+    python benchmarks/faces.py --faces mtcnn
     python benchmarks/faces.py --list unseen6/images [--cascades A,B]
 """
 
@@ -38,8 +41,8 @@ from PIL import Image
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "src"))
 
-from objectir.detect import box_iou  # noqa: E402
-from objectir.retarget import _face_detector  # noqa: E402
+from objectir.detect import MTCNNFaceDetector, box_iou  # noqa: E402
+from objectir.retarget import DEFAULT_FACES, _face_detector  # noqa: E402
 
 
 def main() -> None:
@@ -51,6 +54,11 @@ def main() -> None:
     p.add_argument(
         "--list", type=Path, default=None, help="a folder of images: print the faces found on each"
     )
+    p.add_argument(
+        "--faces",
+        default=None,
+        help="the axis method's face detector by name (mtcnn, cascades; default: its default)",
+    )
     p.add_argument("--max-side", type=int, default=None, help="working size (default: the method's)")
     p.add_argument("--min-size", type=float, default=None, help="smallest face (of the shorter side)")
     args = p.parse_args()
@@ -58,10 +66,21 @@ def main() -> None:
     import cv2
 
     cv2.setNumThreads(1)
-    det = _face_detector()
+    det = _face_detector(args.faces or DEFAULT_FACES)
     if det is None:
         raise SystemExit("OpenCV is not installed: pip install 'opencv-python-headless<5'")
-    if args.cascades or args.max_side or args.min_size:
+    if isinstance(det, MTCNNFaceDetector):
+        if args.cascades:
+            raise SystemExit("--cascades is an option of the cascades, not of --faces mtcnn")
+        if args.max_side or args.min_size:
+            det = MTCNNFaceDetector(
+                max_side=args.max_side or det.max_side,
+                min_size=args.min_size or det.min_size,
+                thresholds=det.thresholds,
+                factor=det.factor,
+                expand=det.expand,
+            )
+    elif args.cascades or args.max_side or args.min_size:
         from objectir.detect import FaceDetector
 
         det = FaceDetector(

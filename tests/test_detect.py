@@ -693,15 +693,24 @@ class TestFaceDetector:
         with pytest.raises(FileNotFoundError, match="reinstall objectir"):
             FaceDetector(cascades=("lbp_frontalface_improved",))
 
-    def test_default_method_runs_both_cascades(self):
-        """The axis method's detector scans with the Haar cascade, then the bundled LBP one."""
+    def test_cascades_option_runs_both_cascades(self):
+        """The axis method's ``faces="cascades"`` scans with the Haar cascade, then the bundled LBP one."""
         pytest.importorskip("cv2")
         from objectir.retarget import _face_detector
 
-        det = _face_detector()
+        det = _face_detector("cascades")
         if det is None:
             pytest.skip("OpenCV without cascades")
         assert det.cascades == ("frontalface_alt2", "lbp_frontalface_improved")
+
+    def test_default_method_uses_mtcnn(self):
+        """The axis method's default face detector is the bundled MTCNN (no OpenCV needed)."""
+        from objectir.detect import MTCNNFaceDetector
+        from objectir.retarget import DEFAULT_FACES, _face_detector
+
+        det = _face_detector()
+        assert DEFAULT_FACES == "mtcnn" and isinstance(det, MTCNNFaceDetector)
+        assert det.thresholds == (0.7, 0.7, 0.95) and det.expand == 1.2
 
     def test_gray_of_one_channel_and_rgba(self, astronaut):
         """Grey and RGBA images give the faces of the RGB image's luminance and of the RGB part."""
@@ -735,3 +744,107 @@ class TestCombinedDetector:
         """An empty detector list raises ValueError."""
         with pytest.raises(ValueError, match="detectors"):
             CombinedDetector([])
+
+
+class TestMTCNNFaceDetector:
+    FACE = (175, 60, 270, 165)  # the astronaut's face, annotated by eye (as in TestFaceDetector)
+
+    def test_finds_astronaut_face(self, astronaut):
+        """The bundled MTCNN finds the astronaut's face, and only it, with a probability score."""
+        from objectir.detect import MTCNNFaceDetector
+
+        d = MTCNNFaceDetector()(astronaut)[0]
+        assert d.labels == ["face"] and 0.7 < float(d.scores[0]) <= 1.0
+        assert _iou(d.boxes[0], self.FACE) >= 0.5
+
+    def test_nothing_on_plain_images(self):
+        """No face on flat or noise images."""
+        from objectir.detect import MTCNNFaceDetector
+
+        det = MTCNNFaceDetector()
+        g = torch.Generator().manual_seed(0)
+        for img in (torch.full((1, 3, 120, 160), 0.5), torch.rand(1, 3, 120, 160, generator=g)):
+            assert len(det(img)[0]) == 0
+
+    def test_batch_scale_gray_and_determinism(self, astronaut):
+        """A batch gives each image's own faces; a 2x larger input the same box in its pixels;
+        grey and RGBA inputs find the face; repeated calls are bit-identical."""
+        import torch.nn.functional as F
+
+        from objectir.detect import MTCNNFaceDetector
+
+        det = MTCNNFaceDetector()
+        one = det(astronaut)[0]
+        flat = torch.full_like(astronaut, 0.5)
+        both = det(torch.cat([flat, astronaut]))
+        assert len(both[0]) == 0 and torch.allclose(both[1].boxes, one.boxes, atol=1e-4)
+        big = det(F.interpolate(astronaut, scale_factor=2.0, mode="bilinear", align_corners=False))[0]
+        assert _iou(big.boxes[0] / 2, one.boxes[0]) >= 0.8  # the working size is the same
+        grey = astronaut.mul(torch.tensor([0.299, 0.587, 0.114])[:, None, None]).sum(1, keepdim=True)
+        assert _iou(det(grey)[0].boxes[0], self.FACE) >= 0.5
+        rgba = torch.cat([astronaut, torch.ones_like(astronaut[:, :1])], 1)
+        assert torch.equal(det(rgba)[0].boxes, one.boxes) and torch.equal(det(astronaut)[0].boxes, one.boxes)
+
+    def test_expand_and_threshold(self, astronaut):
+        """expand grows the box about its centre; an O-Net threshold above the score drops it."""
+        from objectir.detect import MTCNNFaceDetector
+
+        a = MTCNNFaceDetector()(astronaut)[0]
+        b = MTCNNFaceDetector(expand=1.5)(astronaut)[0].boxes[0]
+        wa, wb = a.boxes[0, 2] - a.boxes[0, 0], b[2] - b[0]
+        assert float(wb / wa) == pytest.approx(1.5, rel=1e-4)
+        assert torch.allclose((a.boxes[0, :2] + a.boxes[0, 2:]) / 2, (b[:2] + b[2:]) / 2, atol=1e-3)
+        above = min(0.999999, float(a.scores[0]) + (1 - float(a.scores[0])) / 2)
+        assert len(MTCNNFaceDetector(thresholds=(0.7, 0.7, above))(astronaut)[0]) == 0
+
+    @pytest.mark.parametrize(
+        ("key", "bad"),
+        [
+            ("max_side", 8),
+            ("min_size", 0.0),
+            ("thresholds", (0.7, 0.7)),
+            ("thresholds", (0.7, 0.7, 1.0)),
+            ("factor", 1.0),
+            ("expand", 0.0),
+            ("max_proposals", 0),
+        ],
+    )
+    def test_rejects_bad_options(self, key, bad):
+        from objectir.detect import MTCNNFaceDetector
+
+        with pytest.raises(ValueError, match=key):
+            MTCNNFaceDetector(**{key: bad})
+
+    def test_registered_and_missing_weights_are_loud(self, monkeypatch):
+        """'mtcnn' is a registered detector; without its weights file it raises FileNotFoundError."""
+        import objectir.detect.mtcnn as mt
+        from objectir.detect import MTCNNFaceDetector, available_detectors, get_detector
+
+        assert "mtcnn" in available_detectors() and isinstance(get_detector("mtcnn"), MTCNNFaceDetector)
+        monkeypatch.setattr(mt, "_WEIGHTS", "no-such-weights.pt")
+        mt._networks.cache_clear()
+        try:
+            with pytest.raises(FileNotFoundError, match="reinstall objectir"):
+                MTCNNFaceDetector()
+        finally:
+            mt._networks.cache_clear()
+
+
+class TestRetargeterFaces:
+    def test_choice_of_face_detector(self, astronaut):
+        """faces= picks the axis method's face detector: a name, False, or a callable of one's own."""
+        from objectir import Retargeter, retarget
+
+        img = (astronaut[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
+        calls = []
+
+        def mine(image):
+            calls.append(image.shape)
+            return [Detections(torch.tensor([[10.0, 10.0, 60.0, 60.0]]), torch.ones(1), ["face"])]
+
+        for faces, expected in (("mtcnn", 1), (False, 0), (mine, 1)):
+            res = retarget(img, 0.5, retargeter=Retargeter(faces=faces), return_result=True)
+            assert res.info["faces"] == [expected]
+        assert len(calls) == 1
+        with pytest.raises(ValueError, match="faces must be True"):
+            Retargeter(faces="haar")

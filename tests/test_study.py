@@ -410,6 +410,26 @@ class TestAxisVariant:
         with pytest.raises(ValueError, match="AxisConfig"):
             make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "x", height=H, axis={"bands": 8})
 
+    def test_faces_option(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """``faces=`` (``--faces``) gives the objectir side another face detector: its outputs are
+        those of ``Retargeter(faces=...)``, study.json records the name; an unknown name fails."""
+        import objectir
+
+        study = make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "f", height=H, faces="mtcnn")
+        assert json.loads((study / "key" / "study.json").read_text())["faces"] == "mtcnn"
+        img = np.asarray(Image.open(data / "images" / "b.png").convert("RGB"))
+        want = objectir.retarget(img, 0.5, retargeter=objectir.Retargeter(faces="mtcnn"))
+        got = np.asarray(Image.open(study / "key" / "outputs" / "b_0.5x_objectir.png"))
+        assert np.array_equal(got, want)
+        with pytest.raises(ValueError, match="faces must be one of"):
+            make_study(data, ["objectir:scale"], [0.5], 1, tmp_path / "x", height=H, faces="haar")
+        args = ["study", "make", str(data), "--pair", "objectir:scale", "--raters", "1", "--height", str(H)]
+        assert main([*args, "--out", str(tmp_path / "c"), "--faces", "cascades", "-q"]) == 0
+        assert json.loads((tmp_path / "c" / "key" / "study.json").read_text())["faces"] == "cascades"
+        capsys.readouterr()
+        assert main([*args, "--out", str(tmp_path / "d"), "--faces", "haar", "-q"]) == 2
+        assert "faces must be one of" in capsys.readouterr().err
+
     def test_cli_axis_option(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """``--axis banded,rank=6,crop=0`` parses into BANDED with two changes; bad options exit 2
         with a message naming the option."""

@@ -84,9 +84,27 @@ def _torch_threads(n: int | None) -> Iterator[None]:
         torch.set_num_threads(before)
 
 
-@functools.lru_cache(maxsize=1)
-def _face_detector() -> Any:
-    """The face detector of the axis method (OpenCV's Haar cascade), or ``None`` without OpenCV."""
+FACE_DETECTORS = ("mtcnn", "cascades")
+"""The face detectors of the axis method, by name (``Retargeter(faces=NAME)``): ``"mtcnn"``
+(:class:`objectir.detect.MTCNNFaceDetector`, bundled weights, pure torch) and ``"cascades"``
+(OpenCV's Haar cascade and the bundled LBP cascade, :class:`objectir.detect.FaceDetector`)."""
+
+DEFAULT_FACES = "mtcnn"
+"""The face detector ``Retargeter(faces=True)`` (the default) uses."""
+
+
+@functools.lru_cache(maxsize=len(FACE_DETECTORS))
+def _face_detector(name: str = DEFAULT_FACES) -> Any:
+    """The axis method's face detector ``name`` (:data:`FACE_DETECTORS`), or ``None`` for the
+    cascades without OpenCV."""
+    if name == "mtcnn":
+        from .detect.mtcnn import MTCNNFaceDetector
+
+        # O-Net's 0.95: on the studies' 149 photos no false face (0.7 gave two); boxes grown 1.5x
+        # are as wide as the cascades' boxes grown 1.3x, which the axis weights were tuned with
+        return MTCNNFaceDetector(max_side=256, min_size=0.1, thresholds=(0.7, 0.7, 0.95), expand=1.2)
+    if name != "cascades":
+        raise ValueError(f"faces: unknown face detector {name!r}; known: {', '.join(FACE_DETECTORS)}")
     try:
         from .detect.faces import FaceDetector
 
@@ -348,6 +366,12 @@ class Retargeter(nn.Module):
             stays as fast when other processes keep the cores busy, where torch's default of
             one thread per core slows the call down about tenfold (``docs/benchmarks.md``,
             "Speed under load"). ``None`` uses torch's setting: faster on many idle cores.
+        axis: options of the axis-aligned method (:class:`objectir.axis.AxisConfig`).
+        faces: the faces the axis method protects more: ``True`` (the default detector,
+            :data:`DEFAULT_FACES`), ``False`` (none), a name of :data:`FACE_DETECTORS`
+            (``"mtcnn"``, ``"cascades"``) or a detector of your own (a callable taking the
+            ``(B, C, H, W)`` image and returning one :class:`~objectir.detect.Detections` per
+            image).
 
     Example:
         >>> r = Retargeter(detector=None)
@@ -370,7 +394,7 @@ class Retargeter(nn.Module):
         solver_threads: int | None = 1,
         warp_threads: int | None = 1,
         axis: AxisConfig | None = None,
-        faces: bool = True,
+        faces: Any = True,
     ) -> None:
         super().__init__()
         if model is not None and not isinstance(model, nn.Module):
@@ -389,7 +413,13 @@ class Retargeter(nn.Module):
         self.solver_threads = solver_threads
         self.warp_threads = warp_threads
         self.axis = axis or AxisConfig()
-        self.faces = bool(faces)
+        if not (isinstance(faces, bool) or faces in FACE_DETECTORS or callable(faces)):
+            raise ValueError(
+                f"faces must be True (the default detector, {DEFAULT_FACES!r}), False (no faces), one of "
+                f"{', '.join(map(repr, FACE_DETECTORS))} or a detector (a callable returning "
+                f"Detections per image), got {faces!r}"
+            )
+        self.faces = faces
 
     @classmethod
     def from_pretrained(cls, name: Any = "default", **kwargs: Any) -> Retargeter:
@@ -509,10 +539,14 @@ class Retargeter(nn.Module):
         )
 
     def _face_boxes(self, image: Tensor) -> list[Tensor]:
-        """Face boxes per item (input pixels), or none when ``faces`` is off or OpenCV is missing."""
-        if not self.faces:
+        """Face boxes per item (input pixels), or none when ``faces`` is off (or the cascades were
+        asked for without OpenCV)."""
+        if self.faces is False:
             return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
-        det = _face_detector()
+        if callable(self.faces):
+            det = self.faces
+        else:
+            det = _face_detector(DEFAULT_FACES if self.faces is True else self.faces)
         if det is None:
             return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
         return [d.boxes.to(image) for d in det(image)]

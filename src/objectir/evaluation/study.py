@@ -237,6 +237,7 @@ def make_study(
     height: int = 360,
     progress: bool = False,
     axis: Any = None,
+    faces: Any = None,
 ) -> Path:
     """Write a blind pairwise study: one folder of sheets per rater and a separate key.
 
@@ -271,6 +272,10 @@ def make_study(
             :class:`~objectir.axis.AxisConfig` (``retarget(image, ratio,
             retargeter=Retargeter(axis=axis))``), to rate a variant of the default; recorded in
             the key's ``study.json``. ``None``: the default.
+        faces: the face detector of the ``"objectir"`` side, a name of
+            :data:`objectir.retarget.FACE_DETECTORS` (``Retargeter(faces=faces)``), to rate
+            another face detector against the default; recorded in ``study.json``. ``None``: the
+            default.
 
     Returns:
         ``out`` as a :class:`~pathlib.Path`.
@@ -304,6 +309,10 @@ def make_study(
 
     if axis is not None and not isinstance(axis, AxisConfig):
         raise ValueError(f"axis must be an objectir.axis.AxisConfig or None, got {type(axis).__name__}")
+    from ..retarget import FACE_DETECTORS
+
+    if faces is not None and faces not in FACE_DETECTORS:
+        raise ValueError(f"faces must be one of {', '.join(FACE_DETECTORS)} or None, got {faces!r}")
     published = _published_entries(root)
     _check_sides(dict.fromkeys(s for p in pair_list for s in p), {str(e["method"]) for e in published}, root)
     out = Path(out)
@@ -324,7 +333,7 @@ def make_study(
     try:
         (tmp / "key" / "outputs").mkdir(parents=True)
         inputs, outputs, failures = _compute_outputs(
-            comparisons, {s.name: s for s in samples}, root, pub_index, progress, axis
+            comparisons, {s.name: s for s in samples}, root, pub_index, progress, axis, faces
         )
         for (method, image, ratio), res in outputs.items():
             _save_png(res, tmp / "key" / "outputs" / out_name(method, image, ratio))
@@ -391,6 +400,7 @@ def make_study(
             "instruction": INSTRUCTION,
             "objectir": __version__,
             "axis": None if axis is None else dataclasses.asdict(axis),
+            "faces": faces,
             "created": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
         }
         write_text(tmp / "key" / "study.json", json.dumps(meta, indent=2) + "\n")
@@ -494,6 +504,7 @@ def _compute_outputs(
     pub_index: dict[tuple[str, str, float], dict[str, Any]],
     progress: bool,
     axis: Any = None,
+    faces: Any = None,
 ) -> tuple[dict[str, np.ndarray], dict[tuple[str, str, float], np.ndarray], list[dict[str, Any]]]:
     """Each (method, image, ratio) output once: the inputs, the outputs, and the failures."""
     from PIL import Image
@@ -501,7 +512,9 @@ def _compute_outputs(
 
     from ..retarget import Retargeter, retarget
 
-    own = None if axis is None else Retargeter(axis=axis)
+    own = None
+    if axis is not None or faces is not None:
+        own = Retargeter(axis=axis, faces=True if faces is None else faces)
     from .methods import run_method
 
     inputs: dict[str, np.ndarray] = {}
@@ -1082,6 +1095,7 @@ def _cmd_make(args: argparse.Namespace) -> int:
             height=args.height,
             progress=not args.quiet,
             axis=args.axis,
+            faces=args.faces,
         )
     )
     if code:
@@ -1151,6 +1165,13 @@ def register(subparsers: Any) -> None:
         help="options of the axis method for the objectir side, to rate a variant of the default: "
         "'banded' (objectir.axis.BANDED), or KEY=VALUE pairs of objectir.axis.AxisConfig, comma-separated, "
         "optionally after 'banded,' (e.g. 'banded,rank=6,crop=0')",
+    )
+    m.add_argument(
+        "--faces",
+        default=None,
+        metavar="NAME",
+        help="the face detector of the objectir side (objectir.retarget.FACE_DETECTORS: mtcnn, cascades), "
+        "to rate another face detector against the default",
     )
     m.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     m.set_defaults(func=_cmd_make)
