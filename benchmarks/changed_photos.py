@@ -1,5 +1,8 @@
 """The photos whose output an axis-method variant changes: the data of a direct A/B study.
 
+(``objectir study make ... --changed-only`` now leaves the unchanged comparisons out in one step;
+this script made the data of the studies of 2026-12-15.)
+
 A direct A/B study (``objectir study make DATA --pair objectir:auto+det --axis OPTIONS``) shows a
 variant beside the default itself; on photos where the two outputs are the same every sheet is a
 tie. This script runs ``retarget(img, r)`` with the default and with the variant on every photo of

@@ -430,6 +430,58 @@ class TestAxisVariant:
         assert main([*args, "--out", str(tmp_path / "d"), "--faces", "haar", "-q"]) == 2
         assert "faces must be one of" in capsys.readouterr().err
 
+    def test_changed_only(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """``changed_only`` rates a variant only where its output differs from the default's: a
+        stretch bound changes nothing at 0.5x, so only the 1.5x comparisons get sheets, and the
+        0.5x ones are listed as unchanged; a variant that changes nothing leaves nothing to rate."""
+        from objectir.axis import AxisConfig
+
+        cfg = AxisConfig(max_scale=1.6)  # only enlargements feel it
+        pair = ["objectir:auto+det"]
+        study = make_study(data, pair, [0.5, 1.5], 1, tmp_path / "c", height=H, axis=cfg, changed_only=0.5)
+        meta = json.loads((study / "key" / "study.json").read_text())
+        keys = key_of(study)
+        assert keys and {k["ratio"] for k in keys} == {1.5} and meta["changed_only"] == 0.5
+        assert meta["unchanged"] and {u["ratio"] for u in meta["unchanged"]} == {0.5}
+        assert len(keys) + len(meta["unchanged"]) == 2 * len(meta["images"])
+        full = make_study(data, pair, [0.5, 1.5], 1, tmp_path / "f", height=H, axis=cfg)
+        assert len(key_of(full)) == 2 * len(meta["images"])
+        assert json.loads((full / "key" / "study.json").read_text())["unchanged"] == []
+        with pytest.raises(ValueError, match="nothing to rate"):
+            make_study(data, pair, [0.5], 1, tmp_path / "n", height=H, axis=cfg, changed_only=0.5)
+        with pytest.raises(ValueError, match="changed_only must be"):
+            make_study(data, pair, [0.5], 1, tmp_path / "b", height=H, changed_only=-1)
+        args = [
+            "study",
+            "make",
+            str(data),
+            "--pair",
+            "objectir:auto+det",
+            "--raters",
+            "1",
+            "--height",
+            str(H),
+        ]
+        out = str(tmp_path / "cli")
+        assert (
+            main(
+                [
+                    *args,
+                    "--ratios",
+                    "0.5,1.5",
+                    "--axis",
+                    "max_scale=1.6",
+                    "--changed-only",
+                    "--out",
+                    out,
+                    "-q",
+                ]
+            )
+            == 0
+        )
+        assert "left out, their two outputs within 0.5 grey levels" in capsys.readouterr().out
+        assert {k["ratio"] for k in key_of(Path(out))} == {1.5}
+
     def test_cli_axis_option(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """``--axis banded,rank=6,crop=0`` parses into BANDED with two changes; bad options exit 2
         with a message naming the option."""

@@ -238,6 +238,7 @@ def make_study(
     progress: bool = False,
     axis: Any = None,
     faces: Any = None,
+    changed_only: float | None = None,
 ) -> Path:
     """Write a blind pairwise study: one folder of sheets per rater and a separate key.
 
@@ -276,6 +277,11 @@ def make_study(
             :data:`objectir.retarget.FACE_DETECTORS` (``Retargeter(faces=faces)``), to rate
             another face detector against the default; recorded in ``study.json``. ``None``: the
             default.
+        changed_only: a threshold in grey levels (0-255): only comparisons whose two outputs
+            differ by more than it on average (or in size) get sheets, the rest are listed as
+            ``unchanged`` in ``study.json`` (a direct A/B of a variant against the default,
+            ``--pair objectir:auto+det``, is then rated only where the variant changes the
+            output). ``None``: every comparison.
 
     Returns:
         ``out`` as a :class:`~pathlib.Path`.
@@ -313,6 +319,10 @@ def make_study(
 
     if faces is not None and faces not in FACE_DETECTORS:
         raise ValueError(f"faces must be one of {', '.join(FACE_DETECTORS)} or None, got {faces!r}")
+    if changed_only is not None and not (
+        isinstance(changed_only, (int, float)) and not isinstance(changed_only, bool) and changed_only >= 0
+    ):
+        raise ValueError(f"changed_only must be a number of grey levels >= 0 or None, got {changed_only!r}")
     published = _published_entries(root)
     _check_sides(dict.fromkeys(s for p in pair_list for s in p), {str(e["method"]) for e in published}, root)
     out = Path(out)
@@ -343,6 +353,22 @@ def make_study(
                 "every comparison failed: "
                 + "; ".join(f"{f['method']} on {f['image']}: {f['error']}" for f in failures[:3])
             )
+        unchanged = []
+        if changed_only is not None:
+            kept = [
+                c
+                for c in made
+                if _differ(outputs[(c[0], c[3], c[2])], outputs[(c[1], c[3], c[2])], changed_only)
+            ]
+            unchanged = [
+                {"pair": [a, b], "ratio": r, "image": im} for a, b, r, im in made if (a, b, r, im) not in kept
+            ]
+            if not kept:
+                raise ValueError(
+                    f"changed_only={changed_only:g}: no comparison's two outputs differ by more than "
+                    f"{changed_only:g} grey levels on average ({len(made)} compared); nothing to rate"
+                )
+            made = kept
         n = len(made)
         digits = max(3, len(str(n)))
         key_lines = []
@@ -397,6 +423,8 @@ def make_study(
             "sheets_per_rater": n,
             "failures": failures,
             "skipped": skipped,
+            "changed_only": changed_only,
+            "unchanged": unchanged,
             "instruction": INSTRUCTION,
             "objectir": __version__,
             "axis": None if axis is None else dataclasses.asdict(axis),
@@ -495,6 +523,13 @@ def _plan(
                 f"on these {len(images)} images{where}"
             )
     return comparisons, skipped
+
+
+def _differ(a: np.ndarray, b: np.ndarray, threshold: float) -> bool:
+    """Whether two outputs differ in size or by more than ``threshold`` grey levels on average."""
+    if a.shape != b.shape:
+        return True
+    return float(np.abs(a.astype(np.float64) - b.astype(np.float64)).mean()) > threshold
 
 
 def _compute_outputs(
@@ -1096,6 +1131,7 @@ def _cmd_make(args: argparse.Namespace) -> int:
             progress=not args.quiet,
             axis=args.axis,
             faces=args.faces,
+            changed_only=args.changed_only,
         )
     )
     if code:
@@ -1105,6 +1141,11 @@ def _cmd_make(args: argparse.Namespace) -> int:
         print(f"objectir study: left out {f['method']} on {f['image']} at {f['ratio']:g}x: {f['error']}")
     for s in meta["skipped"]:
         print(f"objectir study: no sheets for {':'.join(s['pair'])} at {s['ratio']:g}x: {s['reason']}")
+    if meta["unchanged"]:
+        print(
+            f"objectir study: {len(meta['unchanged'])} comparison(s) left out, their two outputs within "
+            f"{meta['changed_only']:g} grey levels (--changed-only; listed in the key's study.json)"
+        )
     print(
         f"wrote {meta['raters']} rater folder(s) of {meta['sheets_per_rater']} sheets to {out}/rater_*; "
         f"the key is in {out}/key (do not give it to raters)"
@@ -1172,6 +1213,17 @@ def register(subparsers: Any) -> None:
         metavar="NAME",
         help="the face detector of the objectir side (objectir.retarget.FACE_DETECTORS: mtcnn, cascades), "
         "to rate another face detector against the default",
+    )
+    m.add_argument(
+        "--changed-only",
+        type=float,
+        nargs="?",
+        const=0.5,
+        default=None,
+        metavar="GREY",
+        help="only comparisons whose two outputs differ by more than GREY grey levels on average "
+        "(default 0.5 when given without a value): rate a variant (--axis, --faces against auto+det) "
+        "only where it changes the output",
     )
     m.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     m.set_defaults(func=_cmd_make)
