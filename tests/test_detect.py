@@ -815,6 +815,30 @@ class TestMTCNNFaceDetector:
         with pytest.raises(ValueError, match=key):
             MTCNNFaceDetector(**{key: bad})
 
+    @pytest.mark.parametrize("by_min", [False, True])
+    def test_nms_is_greedy_suppression(self, by_min):
+        """_nms keeps, best first, each box that overlaps no kept box by more than the threshold
+        (IoU, or overlap over the smaller box): checked against the definition on random boxes."""
+        from objectir.detect.mtcnn import _nms
+
+        rng = np.random.default_rng(3)
+        xy = rng.uniform(0, 50, (60, 2))
+        boxes = np.concatenate([xy, xy + rng.uniform(5, 30, (60, 2))], 1)
+        scores = rng.permutation(60).astype(float)
+        keep = _nms(boxes, scores, 0.4, by_min=by_min)
+
+        def over(a, b):
+            iw = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+            ih = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+            ea, eb = (a[2] - a[0]) * (a[3] - a[1]), (b[2] - b[0]) * (b[3] - b[1])
+            return iw * ih / (min(ea, eb) if by_min else ea + eb - iw * ih)
+
+        want = []
+        for i in np.argsort(-scores):
+            if all(over(boxes[i], boxes[j]) <= 0.4 for j in want):
+                want.append(int(i))
+        assert keep.tolist() == want and 1 < len(want) < 60
+
     def test_registered_and_missing_weights_are_loud(self, monkeypatch):
         """'mtcnn' is a registered detector; without its weights file it raises FileNotFoundError."""
         import objectir.detect.mtcnn as mt

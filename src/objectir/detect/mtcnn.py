@@ -108,21 +108,20 @@ def _networks() -> tuple[_PNet, _RNet, _ONet]:
 
 def _nms(boxes: np.ndarray, scores: np.ndarray, threshold: float, by_min: bool = False) -> np.ndarray:
     """Indices kept by greedy non-maximum suppression, best first (overlap over the union, or over
-    the smaller box with ``by_min``)."""
+    the smaller box with ``by_min``). Memory linear in the number of boxes."""
     order = np.argsort(-scores, kind="stable")
-    b = boxes[order]
+    b = boxes[order].astype(np.float64)
     area = np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
-    iw = np.clip(np.minimum(b[:, None, 2], b[None, :, 2]) - np.maximum(b[:, None, 0], b[None, :, 0]), 0, None)
-    ih = np.clip(np.minimum(b[:, None, 3], b[None, :, 3]) - np.maximum(b[:, None, 1], b[None, :, 1]), 0, None)
-    inter = iw * ih
-    den = np.minimum(area[:, None], area[None, :]) if by_min else area[:, None] + area[None, :] - inter
-    over = inter / np.maximum(den, 1e-9) > threshold
-    alive = np.ones(len(b), dtype=bool)
+    rest = np.arange(len(b))
     keep = []
-    for i in range(len(b)):
-        if alive[i]:
-            keep.append(i)
-            alive &= ~over[i]
+    while rest.size:
+        i, rest = rest[0], rest[1:]
+        keep.append(i)
+        iw = np.clip(np.minimum(b[i, 2], b[rest, 2]) - np.maximum(b[i, 0], b[rest, 0]), 0, None)
+        ih = np.clip(np.minimum(b[i, 3], b[rest, 3]) - np.maximum(b[i, 1], b[rest, 1]), 0, None)
+        inter = iw * ih
+        den = np.minimum(area[i], area[rest]) if by_min else area[i] + area[rest] - inter
+        rest = rest[inter / np.maximum(den, 1e-9) <= threshold]
     return order[np.asarray(keep, dtype=np.int64)]
 
 
