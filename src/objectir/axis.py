@@ -49,6 +49,14 @@ __all__ = [
 class AxisConfig:
     """Options of the axis-aligned solver.
 
+    The defaults are the rated default method. The options ``bands`` (with ``smooth_floor``,
+    ``shear``, ``shear_weight``), ``texture``, ``per_term``, ``rank``, ``straight`` (with
+    ``straight_length``), ``crop_edge``, ``face_margin`` (with ``face_margin_weight``),
+    ``stretch_bound_by_resistance``, ``crop_contrast``, ``face_crop`` and ``zoom`` (with
+    ``zoom_cost``) are variants that were rated blind against the default and not adopted
+    (``docs/benchmarks.md``); they stay, off, so that every study in ``benchmarks/results`` can be
+    remade (``objectir study make --axis``).
+
     Attributes:
         cells: input cells along each changed axis (columns for a width change).
         lines: cells across the kept axis (only drawn: they stay rigid).
