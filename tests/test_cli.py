@@ -44,6 +44,28 @@ class TestRetargetCommand:
         )
         assert Image.open(b).size == (45, 30)
 
+    def test_faces_option(self, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """--faces picks the axis method's face detector: the astronaut's face is found by the
+        default (the same output as --faces mtcnn) and none with --faces none, which changes the
+        output; an unknown name exits 2 naming --faces."""
+        import skimage.data
+
+        src = tmp_path / "astronaut.png"
+        Image.fromarray(skimage.data.astronaut()).save(src)
+        for faces, said in (("default", "1 face"), ("mtcnn", "1 face"), ("none", "0 faces")):
+            out = tmp_path / f"{faces}.png"
+            assert main(["retarget", str(src), "-o", str(out), "--ratio", "0.5", "--faces", faces]) == 0
+            assert said in capsys.readouterr().out
+        assert np.array_equal(
+            np.asarray(Image.open(tmp_path / "default.png")), np.asarray(Image.open(tmp_path / "mtcnn.png"))
+        )
+        assert not np.array_equal(
+            np.asarray(Image.open(tmp_path / "default.png")), np.asarray(Image.open(tmp_path / "none.png"))
+        )
+        with pytest.raises(SystemExit) as exc:
+            main(["retarget", str(src), "-o", str(tmp_path / "x.png"), "--ratio", "0.5", "--faces", "haar"])
+        assert exc.value.code == 2 and "--faces" in capsys.readouterr().err
+
     def test_refuses_overwrite(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """An existing output is not overwritten without --force, and is overwritten with it."""
         out = tmp_path / "out.png"

@@ -158,7 +158,8 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
             importance, _ = read_image(args.importance)
         except (ValueError, OSError) as err:
             return _fail(f"--importance: {err}")
-    r = Retargeter(grid=args.grid, detector=detector, enlargement=args.enlargement)
+    faces: Any = {"default": True, "none": False}.get(args.faces, args.faces)
+    r = Retargeter(grid=args.grid, detector=detector, enlargement=args.enlargement, faces=faces)
     from tqdm import tqdm  # type: ignore[import-untyped, unused-ignore]
 
     bar = tqdm(pairs, desc="retarget", unit="img", disable=len(pairs) < 2 or args.quiet)
@@ -282,7 +283,7 @@ def _mesh_figure(image: Any, res: Any) -> Any:
 def _build_parser() -> argparse.ArgumentParser:
     from . import __version__
     from .methods import get_method, method_names
-    from .retarget import MAX_PIXELS
+    from .retarget import FACE_DETECTORS, MAX_PIXELS
 
     p = _Parser(prog="objectir", description="Content-aware image retargeting (Object-IR).")
     p.add_argument("--version", action="version", version=f"objectir {__version__}")
@@ -304,6 +305,12 @@ def _build_parser() -> argparse.ArgumentParser:
     r.add_argument("--grid", type=_parse_grid, default=(8, 8), help="mesh quads UxV (default 8x8)")
     r.add_argument(
         "--detector", default="default", help="object detector: a name, name:ARG (e.g. yolo:PATH), or 'none'"
+    )
+    r.add_argument(
+        "--faces",
+        default="default",
+        choices=("default", *FACE_DETECTORS, "none"),
+        help="faces the axis method protects more: default (mtcnn), mtcnn, cascades (OpenCV), or none",
     )
     r.add_argument("--enlargement", default="inverse", choices=("inverse", "forward"))
     r.add_argument(
