@@ -100,8 +100,9 @@ def _face_detector(name: str = DEFAULT_FACES) -> Any:
     if name == "mtcnn":
         from .detect.mtcnn import MTCNNFaceDetector
 
-        # O-Net's 0.95: on the studies' 149 photos no false face (0.7 gave two); boxes grown 1.5x
-        # are as wide as the cascades' boxes grown 1.3x, which the axis weights were tuned with
+        # O-Net's 0.95: on the studies' 149 photos no false face (0.7 gave two); boxes grown 1.2x
+        # are about as wide as the dev set's annotated faces (1.5x, as wide as the cascades' boxes,
+        # took in the ears of close-up portraits: rated 0.56 / 0.52 against 0.61 / 0.52 for 1.2x)
         return MTCNNFaceDetector(max_side=256, min_size=0.1, thresholds=(0.7, 0.7, 0.95), expand=1.2)
     if name != "cascades":
         raise ValueError(f"faces: unknown face detector {name!r}; known: {', '.join(FACE_DETECTORS)}")
