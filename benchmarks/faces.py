@@ -1,8 +1,9 @@
 """Faces of the default method: recall of annotated faces and heads on retarget-dev, and time.
 
-The axis method (``retarget(img, r)``'s default) protects faces found by OpenCV's bundled Haar
-cascade (``objectir.retarget._face_detector()``: ``FaceDetector(max_side=256, scale_factor=1.2,
-min_size=0.1, expand=1.3)``). This script reports, on the dev set's annotations:
+The axis method (``retarget(img, r)``'s default) protects the faces its face detector finds
+(``objectir.retarget._face_detector()``: MTCNN since 2026-12-15, ``MTCNNFaceDetector(max_side=256,
+min_size=0.1, thresholds=(0.7, 0.7, 0.95), expand=1.2)``; before, OpenCV's Haar and the bundled LBP
+cascade, ``--faces cascades``). This script reports, on the dev set's annotations:
 
 - recall at IoU >= 0.5 of the boxes labelled ``face`` (frontal human faces), and of ``face`` plus
   ``head`` (heads seen from the side, back or top, and an eagle's head: not what a frontal face
