@@ -807,6 +807,10 @@ class TestMTCNNFaceDetector:
             ("factor", 1.0),
             ("expand", 0.0),
             ("max_proposals", 0),
+            ("min_size", "0.1"),
+            ("thresholds", "0.7"),
+            ("factor", None),
+            ("expand", "2"),
         ],
     )
     def test_rejects_bad_options(self, key, bad):

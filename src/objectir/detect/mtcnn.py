@@ -195,19 +195,25 @@ class MTCNNFaceDetector:
         expand: float = 1.0,
         max_proposals: int = 100,
     ) -> None:
-        if not (isinstance(max_side, int) and max_side >= 12):
+        def number(x: object) -> bool:
+            return isinstance(x, (int, float)) and not isinstance(x, bool)
+
+        if not (isinstance(max_side, int) and not isinstance(max_side, bool) and max_side >= 12):
             raise ValueError(f"max_side must be an integer >= 12 (pixels), got {max_side!r}")
-        if not (0 < min_size <= 1):
+        if not (number(min_size) and 0 < min_size <= 1):
             raise ValueError(f"min_size must be a fraction in (0, 1] of the shorter side, got {min_size!r}")
-        th = tuple(float(t) for t in thresholds)
-        if len(th) != 3 or not all(0 <= t < 1 for t in th):
+        th = tuple(thresholds) if isinstance(thresholds, Sequence) and not isinstance(thresholds, str) else ()
+        if len(th) != 3 or not all(number(t) and 0 <= t < 1 for t in th):
             raise ValueError(f"thresholds must be three probabilities in [0, 1), got {thresholds!r}")
-        if not (0 < factor < 1):
+        if not (number(factor) and 0 < factor < 1):
             raise ValueError(f"factor must be in (0, 1) (the pyramid's step), got {factor!r}")
-        if not (expand > 0):
+        if not (number(expand) and expand > 0):
             raise ValueError(f"expand must be > 0, got {expand!r}")
-        if not (isinstance(max_proposals, int) and max_proposals >= 1):
+        if not (
+            isinstance(max_proposals, int) and not isinstance(max_proposals, bool) and max_proposals >= 1
+        ):
             raise ValueError(f"max_proposals must be an integer >= 1, got {max_proposals!r}")
+        th = tuple(float(t) for t in th)
         self.max_side, self.min_size, self.thresholds = max_side, float(min_size), th
         self.factor, self.expand, self.max_proposals = float(factor), float(expand), max_proposals
         self._nets = _networks()
