@@ -414,7 +414,9 @@ class Retargeter(nn.Module):
         self.solver_threads = solver_threads
         self.warp_threads = warp_threads
         self.axis = axis or AxisConfig()
-        if not (isinstance(faces, bool) or faces in FACE_DETECTORS or callable(faces)):
+        if not (
+            isinstance(faces, bool) or (isinstance(faces, str) and faces in FACE_DETECTORS) or callable(faces)
+        ):
             raise ValueError(
                 f"faces must be True (the default detector, {DEFAULT_FACES!r}), False (no faces), one of "
                 f"{', '.join(map(repr, FACE_DETECTORS))} or a detector (a callable returning "
