@@ -876,3 +876,10 @@ class TestRetargeterFaces:
         assert len(calls) == 1
         with pytest.raises(ValueError, match="faces must be True"):
             Retargeter(faces="haar")
+        # a detector of one's own goes through run_detector: boxes clipped, bad output named
+        box = retarget(
+            img, 0.5, retargeter=Retargeter(faces=lambda im: [[-5.0, 0.0, 40.0, 40.0]]), return_result=True
+        )
+        assert box.info["faces"] == [1]
+        with pytest.raises(RuntimeError, match="x2 < x1"):
+            retarget(img, 0.5, retargeter=Retargeter(faces=lambda im: [[40.0, 0.0, 10.0, 30.0]]))

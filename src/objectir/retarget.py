@@ -546,10 +546,11 @@ class Retargeter(nn.Module):
         asked for without OpenCV)."""
         if self.faces is False:
             return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
-        if callable(self.faces):
-            det = self.faces
-        else:
-            det = _face_detector(DEFAULT_FACES if self.faces is True else self.faces)
+        if callable(self.faces):  # a detector of the caller's: validated and clipped, as detect_boxes does
+            from .detect import run_detector
+
+            return [d.boxes.to(image) for d in run_detector(image, self.faces)]
+        det = _face_detector(DEFAULT_FACES if self.faces is True else self.faces)
         if det is None:
             return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
         return [d.boxes.to(image) for d in det(image)]
