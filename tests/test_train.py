@@ -198,6 +198,8 @@ class TestAxisTarget:
         assert t[..., 1].abs().max() == 0  # rows keep their height
         with pytest.raises(ValueError, match="crop=0"):
             axis_target(torch.zeros(0, 4), (40, 60), (40, 30), (4, 4), AxisConfig())
+        with pytest.raises(ValueError, match=r"zoom=1\.2"):  # a zoom would crop rows of the input
+            axis_target(torch.zeros(0, 4), (40, 60), (40, 90), (4, 4), AxisConfig(crop=0.0, zoom=1.2))
 
     def test_samples_carry_the_chosen_target(self) -> None:
         ds = TrainingSamples([SyntheticScenes(4)], grid=(4, 4), distill=True, distill_target="axis")

@@ -533,7 +533,8 @@ def axis_target(
     as the ``(U+1, V+1, 2)`` motion from ``Mesh.rigid(*out_size, grid)`` in cell units.
 
     Raises:
-        ValueError: a ``cfg`` that crops or has bands (not a mesh of the whole input by columns).
+        ValueError: a ``cfg`` that crops, zooms or has bands (not a mesh of the whole input by
+            columns).
 
     Example:
         >>> t = axis_target(torch.tensor([[0.0, 0.0, 16.0, 32.0]]), (32, 32), (32, 24), (4, 4))
@@ -547,11 +548,11 @@ def axis_target(
     h, w = in_size
     h2, w2 = out_size
     cfg = cfg or AxisConfig(crop=0.0)
-    if cfg.crop > 0 or cfg.bands > 1:
+    if cfg.crop > 0 or cfg.bands > 1 or cfg.zoom > 1:
         raise ValueError(
-            f"cfg must have crop=0 and no bands (the network's mesh covers the whole input with "
-            f"whole columns), got crop={cfg.crop}, bands={cfg.bands}; "
-            "use dataclasses.replace(cfg, crop=0.0, bands=0)"
+            f"cfg must have crop=0, no bands and no zoom (the network's mesh covers the whole input "
+            f"with whole columns), got crop={cfg.crop}, bands={cfg.bands}, zoom={cfg.zoom}; "
+            "use dataclasses.replace(cfg, crop=0.0, bands=0, zoom=1.0)"
         )
     img = torch.zeros(1, 1, 1, 1, dtype=torch.float64).expand(1, 1, h, w)
     src, tgt, _ = solve_axis_mesh(img, boxes.to(torch.float64).reshape(-1, 4), out_size, cfg)
