@@ -353,16 +353,14 @@ def make_study(
                 "every comparison failed: "
                 + "; ".join(f"{f['method']} on {f['image']}: {f['error']}" for f in failures[:3])
             )
-        unchanged = []
+        unchanged: list[dict[str, Any]] = []
         if changed_only is not None:
-            kept = [
-                c
-                for c in made
-                if _differ(outputs[(c[0], c[3], c[2])], outputs[(c[1], c[3], c[2])], changed_only)
-            ]
-            unchanged = [
-                {"pair": [a, b], "ratio": r, "image": im} for a, b, r, im in made if (a, b, r, im) not in kept
-            ]
+            kept = []
+            for a, b, r, im in made:
+                if _differ(outputs[(a, im, r)], outputs[(b, im, r)], changed_only):
+                    kept.append((a, b, r, im))
+                else:
+                    unchanged.append({"pair": [a, b], "ratio": r, "image": im})
             if not kept:
                 raise ValueError(
                     f"changed_only={changed_only:g}: no comparison's two outputs differ by more than "
