@@ -371,8 +371,9 @@ class Retargeter(nn.Module):
         faces: the faces the axis method protects more: ``True`` (the default detector,
             :data:`DEFAULT_FACES`), ``False`` (none), a name of :data:`FACE_DETECTORS`
             (``"mtcnn"``, ``"cascades"``) or a detector of your own (a callable taking the
-            ``(B, C, H, W)`` image and returning one :class:`~objectir.detect.Detections` per
-            image).
+            ``(B, C, H, W)`` image and returning one :class:`~objectir.detect.Detections`, or box
+            array, per image; run through :func:`objectir.detect.run_detector`, so checked and
+            clipped to the image).
 
     Example:
         >>> r = Retargeter(detector=None)
