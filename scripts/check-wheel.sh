@@ -8,7 +8,8 @@
 #      (as scripts/setup-env.sh does, so pip does not resolve `torch` to a multi-GB CUDA build);
 #   2. build the wheel from the working tree with that venv's pip (`pip wheel --no-deps`; the build
 #      backend goes into pip's isolated build environment, not into the venv);
-#   3. install the wheel with its dependencies from the package index, no extras;
+#   3. install the wheel with its dependencies from the package index, no extras (so no OpenCV:
+#      the default path must work without it);
 #   4. from an empty folder, run the README's "Quick start" code (numpy, PIL and torch inputs) on a
 #      generated photo and on the bundled sample photo, with asserts on the outputs, then
 #      `objectir --version` and one `objectir retarget` call on a generated PNG.
@@ -110,9 +111,22 @@ for name in ("photo.jpg", "sample.jpg"):
     assert pil_out.size == (out.shape[1], out.shape[0]), (name, pil_out.size, out.shape)
     print(f"check-wheel: {name} {img.shape} -> numpy {out.shape}, PIL {pil_out.size}", file=sys.stderr)
 
-# the face cascade objectir ships (package data) loads from the installed package
+# the face cascade objectir ships is package data of the installed wheel; OpenCV, which reads
+# it, is an optional extra: without it (the default install: the quick start above ran without
+# OpenCV) the cascades fail with an ImportError that says what to install
+import importlib.util
 from objectir.detect import BUNDLED_CASCADES, FaceDetector, MTCNNFaceDetector
-assert FaceDetector(cascades=BUNDLED_CASCADES).cascades == BUNDLED_CASCADES
+assert importlib.resources.files("objectir").joinpath("data", "lbpcascade_frontalface_improved.xml").is_file()
+if importlib.util.find_spec("cv2") is None:
+    try:
+        FaceDetector(cascades=BUNDLED_CASCADES)
+    except ImportError as exc:
+        assert "objectir[opencv]" in str(exc), exc
+    else:
+        raise AssertionError("FaceDetector without OpenCV did not raise ImportError")
+    print("check-wheel: no OpenCV in the default install; FaceDetector names objectir[opencv]", file=sys.stderr)
+else:
+    assert FaceDetector(cascades=BUNDLED_CASCADES).cascades == BUNDLED_CASCADES
 # and so do the MTCNN weights (objectir/data/mtcnn.pt): a flat image has no face
 assert len(MTCNNFaceDetector()(torch.full((1, 3, 64, 64), 0.5))[0]) == 0
 

@@ -698,10 +698,37 @@ class TestFaceDetector:
         pytest.importorskip("cv2")
         from objectir.retarget import _face_detector
 
-        det = _face_detector("cascades")
-        if det is None:
-            pytest.skip("OpenCV without cascades")
+        try:
+            det = _face_detector("cascades")
+        except ImportError as exc:  # an OpenCV without bundled cascades (5.x wheels)
+            pytest.skip(str(exc))
         assert det.cascades == ("frontalface_alt2", "lbp_frontalface_improved")
+
+    def test_cascades_option_without_opencv_fails_when_built(self, monkeypatch):
+        """``Retargeter(faces="cascades")`` without OpenCV raises ImportError naming the extra at
+        construction, instead of retargeting without faces; the default's faces need no OpenCV."""
+        from objectir import Retargeter
+        from objectir.retarget import _face_detector
+
+        monkeypatch.setitem(sys.modules, "cv2", None)
+        _face_detector.cache_clear()  # a detector built earlier with OpenCV would hide its absence
+        try:
+            with pytest.raises(ImportError, match=r"objectir\[opencv\]"):
+                Retargeter(faces="cascades")
+            Retargeter(faces="mtcnn")
+            Retargeter()
+        finally:
+            _face_detector.cache_clear()
+
+    def test_default_retarget_needs_no_opencv(self, monkeypatch, astronaut):
+        """The default ``retarget`` runs and finds the astronaut's face with OpenCV unimportable."""
+        from objectir import Retargeter
+
+        monkeypatch.setitem(sys.modules, "cv2", None)
+        small = torch.nn.functional.interpolate(astronaut, size=(256, 256), mode="area")
+        res = Retargeter()(small, (256, 128))
+        assert res.tensor.shape == (1, 3, 256, 128)
+        assert res.info["faces"] == [1]
 
     def test_default_method_uses_mtcnn(self):
         """The axis method's default face detector is the bundled MTCNN (no OpenCV needed)."""
@@ -756,6 +783,20 @@ class TestMTCNNFaceDetector:
         d = MTCNNFaceDetector()(astronaut)[0]
         assert d.labels == ["face"] and 0.7 < float(d.scores[0]) <= 1.0
         assert _iou(d.boxes[0], self.FACE) >= 0.5
+
+    def test_saliency_mtcnn_puts_faces_first(self, monkeypatch, astronaut):
+        """``detector="saliency+mtcnn"`` (no OpenCV needed): MTCNN's face first, then saliency boxes
+        that do not duplicate it; options reach the face detector."""
+        from objectir.detect import MTCNNFaceDetector
+
+        monkeypatch.setitem(sys.modules, "cv2", None)
+        det = get_detector("saliency+mtcnn")
+        assert isinstance(det.detectors[0], MTCNNFaceDetector) and det.detectors[0].thresholds[2] == 0.95
+        d = det(astronaut)[0]
+        assert d.labels[0] == "face" and _iou(d.boxes[0], self.FACE) >= 0.5
+        assert len(d) > 1 and set(d.labels[1:]) == {"object"}
+        assert all(_iou(b, d.boxes[0]) <= 0.5 for b in d.boxes[1:])
+        assert get_detector("saliency+mtcnn", expand=1.5).detectors[0].expand == 1.5
 
     def test_nothing_on_plain_images(self):
         """No face on flat or noise images."""

@@ -95,8 +95,11 @@ DEFAULT_FACES = "mtcnn"
 
 @functools.lru_cache(maxsize=len(FACE_DETECTORS))
 def _face_detector(name: str = DEFAULT_FACES) -> Any:
-    """The axis method's face detector ``name`` (:data:`FACE_DETECTORS`), or ``None`` for the
-    cascades without OpenCV."""
+    """The axis method's face detector ``name`` (:data:`FACE_DETECTORS`).
+
+    Raises:
+        ImportError: ``"cascades"`` without OpenCV (``pip install objectir[opencv]``).
+    """
     if name == "mtcnn":
         from .detect.mtcnn import MTCNNFaceDetector
 
@@ -106,18 +109,16 @@ def _face_detector(name: str = DEFAULT_FACES) -> Any:
         return MTCNNFaceDetector(max_side=256, min_size=0.1, thresholds=(0.7, 0.7, 0.95), expand=1.2)
     if name != "cascades":
         raise ValueError(f"faces: unknown face detector {name!r}; known: {', '.join(FACE_DETECTORS)}")
-    try:
-        from .detect.faces import FaceDetector
+    from .detect.faces import FaceDetector
 
-        return FaceDetector(
-            cascades=("frontalface_alt2", "lbp_frontalface_improved"),
-            max_side=256,
-            scale_factor=1.2,
-            min_size=0.1,
-            expand=1.3,
-        )
-    except ImportError:
-        return None
+    # raises ImportError naming objectir[opencv] where OpenCV (an optional dependency) is missing
+    return FaceDetector(
+        cascades=("frontalface_alt2", "lbp_frontalface_improved"),
+        max_side=256,
+        scale_factor=1.2,
+        min_size=0.1,
+        expand=1.3,
+    )
 
 
 @dataclass
@@ -370,10 +371,13 @@ class Retargeter(nn.Module):
         axis: options of the axis-aligned method (:class:`objectir.axis.AxisConfig`).
         faces: the faces the axis method protects more: ``True`` (the default detector,
             :data:`DEFAULT_FACES`), ``False`` (none), a name of :data:`FACE_DETECTORS`
-            (``"mtcnn"``, ``"cascades"``) or a detector of your own (a callable taking the
-            ``(B, C, H, W)`` image and returning one :class:`~objectir.detect.Detections`, or box
-            array, per image; run through :func:`objectir.detect.run_detector`, so checked and
-            clipped to the image).
+            (``"mtcnn"``; ``"cascades"``, which needs OpenCV: ``pip install objectir[opencv]``)
+            or a detector of your own (a callable taking the ``(B, C, H, W)`` image and
+            returning one :class:`~objectir.detect.Detections`, or box array, per image; run
+            through :func:`objectir.detect.run_detector`, so checked and clipped to the image).
+
+    Raises:
+        ValueError: an unknown ``faces``. ImportError: ``faces="cascades"`` without OpenCV.
 
     Example:
         >>> r = Retargeter(detector=None)
@@ -423,6 +427,8 @@ class Retargeter(nn.Module):
                 f"{', '.join(map(repr, FACE_DETECTORS))} or a detector (a callable returning "
                 f"Detections per image), got {faces!r}"
             )
+        if faces == "cascades":
+            _face_detector(faces)  # without OpenCV: ImportError naming objectir[opencv], here, not later
         self.faces = faces
 
     @classmethod
@@ -543,8 +549,7 @@ class Retargeter(nn.Module):
         )
 
     def _face_boxes(self, image: Tensor) -> list[Tensor]:
-        """Face boxes per item (input pixels), or none when ``faces`` is off (or the cascades were
-        asked for without OpenCV)."""
+        """Face boxes per item (input pixels), or none when ``faces`` is off."""
         if self.faces is False:
             return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
         if callable(self.faces):  # a detector of the caller's: validated and clipped, as detect_boxes does
@@ -552,8 +557,6 @@ class Retargeter(nn.Module):
 
             return [d.boxes.to(image) for d in run_detector(image, self.faces)]
         det = _face_detector(DEFAULT_FACES if self.faces is True else self.faces)
-        if det is None:
-            return [image.new_zeros(0, 4) for _ in range(image.shape[0])]
         return [d.boxes.to(image) for d in det(image)]
 
     def _axis(

@@ -27,7 +27,8 @@ __all__ = ["BUNDLED_CASCADES", "CombinedDetector", "FaceDetector"]
 
 _CV2_HINT = (
     'install OpenCV with `pip install objectir[opencv]` (or `pip install "opencv-python-headless<5"`: '
-    "the 4.x wheels ship the Haar cascades), or use detector='saliency'"
+    "the 4.x wheels ship the Haar cascades), or use MTCNN, which needs no OpenCV: "
+    "MTCNNFaceDetector, detector='saliency+mtcnn', Retargeter(faces='mtcnn')"
 )
 
 
@@ -257,5 +258,14 @@ def _saliency_faces(**kwargs: Any) -> CombinedDetector:
     return CombinedDetector([FaceDetector(**kwargs), SaliencyDetector()])
 
 
+def _saliency_mtcnn(**kwargs: Any) -> CombinedDetector:
+    """MTCNN's faces (with the default method's settings unless given), then the saliency boxes."""
+    from .mtcnn import MTCNNFaceDetector
+
+    opts: dict[str, Any] = {"thresholds": (0.7, 0.7, 0.95), "expand": 1.2, **kwargs}
+    return CombinedDetector([MTCNNFaceDetector(**opts), SaliencyDetector()])
+
+
 register_detector("faces", FaceDetector)
 register_detector("saliency+faces", _saliency_faces)
+register_detector("saliency+mtcnn", _saliency_mtcnn)
