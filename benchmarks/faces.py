@@ -64,12 +64,17 @@ def main() -> None:
     p.add_argument("--min-size", type=float, default=None, help="smallest face (of the shorter side)")
     args = p.parse_args()
     torch.set_num_threads(1)
-    import cv2
+    try:  # optional: only the cascades need it
+        import cv2
 
-    cv2.setNumThreads(1)
-    det = _face_detector(args.faces or DEFAULT_FACES)
-    if det is None:
-        raise SystemExit("OpenCV is not installed: pip install 'opencv-python-headless<5'")
+        cv2.setNumThreads(1)
+        cv_threads = str(cv2.getNumThreads())
+    except ImportError:
+        cv_threads = "not installed"
+    try:
+        det = _face_detector(args.faces or DEFAULT_FACES)
+    except ImportError as exc:
+        raise SystemExit(str(exc)) from exc
     if isinstance(det, MTCNNFaceDetector):
         if args.cascades:
             raise SystemExit("--cascades is an option of the cascades, not of --faces mtcnn")
@@ -120,7 +125,7 @@ def main() -> None:
             hits[key][1] += gt.shape[0]
         if not any(b["label"] in ("face", "head") for b in im["boxes"]) and len(found):
             extra.append(f"{path.name}: {len(found)}")
-    print(f"threads: torch {torch.get_num_threads()}, OpenCV {cv2.getNumThreads()}; detector {det!r}")
+    print(f"threads: torch {torch.get_num_threads()}, OpenCV {cv_threads}; detector {det!r}")
     for key, (h, n) in hits.items():
         print(f"recall at IoU 0.5, {key} boxes: {h}/{n} = {h / max(n, 1):.2f}")
     print(f"detections on images without an annotated face or head: {', '.join(extra) or 'none'}")
