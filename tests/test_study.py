@@ -196,6 +196,38 @@ class TestMakeStudy:
         with pytest.raises(ValueError, match=r"no comparison.*exists at ratios 0.5"):
             make_study(data, ["published:toy:scale"], [1.5], 1, tmp_path / "t", height=H)
 
+    def test_height_and_two_axis_ratios(self, data: Path, tmp_path: Path) -> None:
+        """``(height_ratio, width_ratio)`` ratios: outputs of that size, ``[h, w]`` in the key, tags in
+        the file names, no published side there; scores grouped and labelled per ratio."""
+        pairs, ratios = ["scale:crop", "published:toy:scale"], [0.5, (0.5, 1.0), (0.75, 0.5)]
+        study = make_study(data, pairs, ratios, 2, tmp_path / "s", height=H)
+        key = key_of(study)
+        assert {json.dumps(x["ratio"]) for x in key} == {"0.5", "[0.5, 1.0]", "[0.75, 0.5]"}
+        assert {x["pair"][0] for x in key if isinstance(x["ratio"], list)} == {"scale"}  # no published
+        img = np.asarray(Image.open(data / "images" / "b.png").convert("RGB"))
+        out = study / "key" / "outputs"
+        got = np.asarray(Image.open(out / "b_h0.5x_crop.png"))
+        np.testing.assert_array_equal(got, run_method("crop", img, (0.5, 1.0), np.zeros((0, 4))).image)
+        assert got.shape == (20, 64, 3)
+        assert np.asarray(Image.open(out / "b_0.75x0.5_scale.png")).shape == (30, 32, 3)
+        meta = json.loads((study / "key" / "study.json").read_text())
+        assert meta["ratios"] == [0.5, [0.5, 1.0], [0.75, 0.5]]
+        answer(study, side_of("crop"))
+        scores = score_study(study)
+        rows = {(c["first"], json.dumps(c["ratio"])): c for c in scores["comparisons"]}
+        assert rows[("scale", "[0.5, 1.0]")]["judgements"] == 6
+        assert rows[("scale", "[0.5, 1.0]")]["preference"] == 0.0
+        assert ("published:toy", "[0.5, 1.0]") not in rows
+        md = (study / "scores.md").read_text()
+        assert "| scale vs crop | height 0.5x | 0 / 0 / 6 |" in md and "| 0.75x0.5 |" in md
+
+    @pytest.mark.parametrize("ratios", [[(1.0, 1.0)], [(0.5,)], [True], ["x"], [(0.5, -1.0)], []])
+    def test_bad_ratios(self, data: Path, tmp_path: Path, ratios: list[Any]) -> None:
+        """Ratios that are not positive numbers or (height, width) pairs, or change nothing, raise."""
+        with pytest.raises(ValueError, match="ratios must be positive numbers"):
+            make_study(data, ["scale:crop"], ratios, 1, tmp_path / "s", height=H)
+        assert not (tmp_path / "s").exists()
+
     def test_objectir_alias(self, data: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
         """``objectir`` runs retarget(image, ratio) with its own detection (no boxes given)."""
         calls: list[tuple[tuple[Any, ...], dict[str, Any]]] = []
@@ -382,6 +414,16 @@ class TestCli:
         assert main(["study", "score", out, "--force"]) == 2
         assert "line 1: malformed JSON" in capsys.readouterr().err
         assert main(["study", "score", str(tmp_path)]) == 2
+
+    def test_height_ratios(self, data: Path, tmp_path: Path) -> None:
+        """``--height-ratios`` alone rates only height changes; with ``--ratios`` both."""
+        base = ["study", "make", str(data), "--pair", "scale:crop", "--raters", "1", "--height", str(H), "-q"]
+        assert main([*base, "--height-ratios", "0.5,1.5", "--out", str(tmp_path / "h")]) == 0
+        assert {json.dumps(x["ratio"]) for x in key_of(tmp_path / "h")} == {"[0.5, 1.0]", "[1.5, 1.0]"}
+        assert main([*base, "--ratios", "0.5", "--height-ratios", "0.5", "--out", str(tmp_path / "b")]) == 0
+        assert {json.dumps(x["ratio"]) for x in key_of(tmp_path / "b")} == {"0.5", "[0.5, 1.0]"}
+        assert main([*base, "--out", str(tmp_path / "d")]) == 0
+        assert {x["ratio"] for x in key_of(tmp_path / "d")} == {0.5}
 
 
 class TestAxisVariant:

@@ -17,7 +17,9 @@ Folder layout of a study ``DIR``::
     DIR/scores.json, scores.md     written by :func:`score_study`
 
 Convention:
-    ``ratio`` is target width / source width (height kept). A side of a pair is a method key of
+    ``ratio`` is target width / source width (height kept), or ``(height_ratio, width_ratio)``
+    for a height or two-axis change (written ``[h, w]`` in the key; reports label them
+    ``height 0.6x`` and ``0.8x0.6``). A side of a pair is a method key of
     :func:`~objectir.evaluation.available_methods` (run by
     :func:`~objectir.evaluation.run_method` with the annotated boxes), ``objectir`` (the default
     pipeline ``objectir.retarget(image, ratio)``, which detects its own objects), or
@@ -143,8 +145,41 @@ def _check_sides(sides: Iterable[str], published_codes: set[str], data: Path) ->
             raise ValueError(f"method {side!r} cannot run here: {avail[side]}")
 
 
-def _ratio_id(ratio: float) -> float:
-    return round(float(ratio), 6)
+#: A study's ratio: a width ratio, or ``(height_ratio, width_ratio)`` where the height changes.
+Ratio = float | tuple[float, float]
+
+
+def _ratio_id(ratio: Ratio) -> float | None:
+    """The width ratio that published outputs are indexed by; ``None`` where the height changes
+    (published outputs are width changes)."""
+    return None if isinstance(ratio, tuple) else round(float(ratio), 6)
+
+
+def _as_ratio(r: Any) -> Ratio:
+    """A ratio as given (a number, or a ``(height_ratio, width_ratio)`` pair, e.g. from JSON) in its
+    canonical form: a width-only pair becomes its width ratio."""
+    if isinstance(r, (list, tuple)):
+        h, w = (float(v) for v in r)
+        return w if h == 1.0 else (h, w)
+    return float(r)
+
+
+def _as_json(r: Ratio) -> float | list[float]:
+    """A ratio as written in the key and ``study.json``: a number, or ``[h, w]``."""
+    return [r[0], r[1]] if isinstance(r, tuple) else r
+
+
+def _ratio_text(r: Ratio) -> str:
+    """``0.5x`` (width), ``height 0.6x``, or ``0.8x0.6`` (height x width)."""
+    if not isinstance(r, tuple):
+        return f"{r:g}x"
+    h, w = r
+    return f"height {h:g}x" if w == 1.0 else f"{h:g}x{w:g}"
+
+
+def _ratio_tag(r: Ratio) -> str:
+    """The ratio in output file names: ``0.5x``, ``h0.6x``, ``0.8x0.6``."""
+    return _ratio_text(r).replace("height ", "h")
 
 
 def _safe(method: str) -> str:
@@ -227,7 +262,7 @@ def _is_study(folder: Path) -> bool:
 def make_study(
     data: str | os.PathLike[str],
     pairs: Sequence[str | Sequence[str]],
-    ratios: float | Sequence[float],
+    ratios: float | Sequence[float | Sequence[float]],
     raters: int,
     out: str | os.PathLike[str],
     *,
@@ -249,7 +284,8 @@ def make_study(
     Each method's output for an image and ratio is computed once (cached in ``out/key/outputs``).
 
     Convention:
-        ``ratio`` is target width / source width (height kept). A sheet shows the input on top
+        ``ratio`` is target width / source width (height kept), or ``(height_ratio,
+        width_ratio)`` for a height or two-axis change. A sheet shows the input on top
         and ``A`` and ``B`` side by side below, each scaled (Lanczos) to ``height`` pixels tall,
         the input by the same factor as the results, on a light-grey background; labelled only
         ``A`` and ``B``.
@@ -260,7 +296,8 @@ def make_study(
         pairs: method pairs, ``"first:second"`` or ``(first, second)``: keys of
             :func:`~objectir.evaluation.available_methods`, ``"objectir"`` (``retarget(image,
             ratio)`` with its own detection) or ``"published:CODE"``.
-        ratios: width ratios.
+        ratios: width ratios, or ``(height_ratio, width_ratio)`` pairs (e.g. ``(0.6, 1.0)`` for a
+            height change; published outputs exist only for width changes).
         raters: number of raters (folders ``rater_1`` ... ``rater_K``).
         out: the study folder (new, empty, or with ``force`` an earlier study, which is replaced
             whole, answers included).
@@ -334,9 +371,9 @@ def make_study(
     comparisons, skipped = _plan(pair_list, ratio_list, [s.name for s in samples], pub_index)
     stems = Counter(Path(s.name).stem for s in samples)
 
-    def out_name(method: str, image: str, ratio: float) -> str:
+    def out_name(method: str, image: str, ratio: Ratio) -> str:
         stem = Path(image).stem if stems[Path(image).stem] == 1 else image.replace(".", "_")
-        return f"{stem}_{ratio:g}x_{_safe(method)}.png"
+        return f"{stem}_{_ratio_tag(ratio)}_{_safe(method)}.png"
 
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
@@ -360,7 +397,7 @@ def make_study(
                 if _differ(outputs[(a, im, r)], outputs[(b, im, r)], changed_only):
                     kept.append((a, b, r, im))
                 else:
-                    unchanged.append({"pair": [a, b], "ratio": r, "image": im})
+                    unchanged.append({"pair": [a, b], "ratio": _as_json(r), "image": im})
             if not kept:
                 raise ValueError(
                     f"changed_only={changed_only:g}: no comparison's two outputs differ by more than "
@@ -379,6 +416,7 @@ def make_study(
             answers = []
             for pos, idx in enumerate(tqdm(order, desc=f"rater {k}", unit="sheet", disable=not progress)):
                 a, b, ratio, image = made[int(idx)]
+                jratio = _as_json(ratio)
                 side_a, side_b = (b, a) if swap[pos] else (a, b)
                 fname = f"pair_{pos + 1:0{digits}d}.png"
                 sheet = _sheet(
@@ -390,7 +428,7 @@ def make_study(
                         "rater": k,
                         "file": fname,
                         "image": image,
-                        "ratio": ratio,
+                        "ratio": jratio,
                         "A": side_a,
                         "B": side_b,
                         "pair": [a, b],
@@ -408,14 +446,19 @@ def make_study(
             "format": _FORMAT,
             "data": str(root.resolve()),
             "pairs": [list(p) for p in pair_list],
-            "ratios": ratio_list,
+            "ratios": [_as_json(r) for r in ratio_list],
             "raters": raters,
             "seed": int(seed),
             "height": height,
             "limit": limit,
             "images": [s.name for s in samples],
             "comparisons": [
-                {"pair": [a, b], "ratio": r, "image": im, "outputs": [out_name(a, im, r), out_name(b, im, r)]}
+                {
+                    "pair": [a, b],
+                    "ratio": _as_json(r),
+                    "image": im,
+                    "outputs": [out_name(a, im, r), out_name(b, im, r)],
+                }
                 for a, b, r, im in made
             ],
             "sheets_per_rater": n,
@@ -439,15 +482,30 @@ def make_study(
 
 def _check_study_args(
     pairs: Sequence[str | Sequence[str]],
-    ratios: float | Sequence[float],
+    ratios: Any,
     raters: Any,
     seed: Any,
     height: Any,
     limit: Any,
-) -> tuple[list[float], list[tuple[str, str]]]:
-    ratio_list = [float(ratios)] if isinstance(ratios, (int, float)) else [float(r) for r in ratios]
-    if not ratio_list or any(not math.isfinite(r) or r <= 0 for r in ratio_list):
-        raise ValueError(f"ratios must be positive numbers (target width / source width), got {ratios!r}")
+) -> tuple[list[Ratio], list[tuple[str, str]]]:
+    bad = ValueError(
+        "ratios must be positive numbers (target width / source width) or (height_ratio, "
+        f"width_ratio) pairs of positive numbers, not both 1, got {ratios!r}"
+    )
+    items = [ratios] if isinstance(ratios, (int, float)) and not isinstance(ratios, bool) else ratios
+    try:
+        raw = list(items)
+        ratio_list = [_as_ratio(r) for r in raw]
+    except (TypeError, ValueError):
+        raise bad from None
+    if any(isinstance(r, bool) for r in raw) or any(
+        isinstance(r, (list, tuple)) and len(r) != 2 for r in raw
+    ):
+        raise bad
+    values = [v for r in ratio_list for v in (r if isinstance(r, tuple) else (r,))]
+    same = any(isinstance(r, (list, tuple)) and tuple(map(float, r)) == (1.0, 1.0) for r in raw)
+    if not ratio_list or same or any(not math.isfinite(v) or v <= 0 for v in values):
+        raise bad
     if isinstance(raters, bool) or not isinstance(raters, int) or raters < 1:
         raise ValueError(f"raters must be a positive int, got {raters!r}")
     if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
@@ -485,18 +543,18 @@ def _check_out(out: Path, force: bool) -> None:
         raise FileExistsError(f"refusing to overwrite the study in {out}; pass --force to replace it")
 
 
-_Comparison = tuple[str, str, float, str]  # first, second, ratio, image
+_Comparison = tuple[str, str, Ratio, str]  # first, second, ratio, image
 
 
 def _plan(
     pairs: Sequence[tuple[str, str]],
-    ratios: Sequence[float],
+    ratios: Sequence[Ratio],
     images: Sequence[str],
     pub_index: dict[tuple[str, str, float], dict[str, Any]],
 ) -> tuple[list[_Comparison], list[dict[str, Any]]]:
     """Every (pair, ratio, image) both sides exist for, and the (pair, ratio) left without any."""
 
-    def has(side: str, image: str, ratio: float) -> bool:
+    def has(side: str, image: str, ratio: Ratio) -> bool:
         code = side[len(_PUBLISHED) :]
         return not side.startswith(_PUBLISHED) or (code, image, _ratio_id(ratio)) in pub_index
 
@@ -504,7 +562,11 @@ def _plan(
         (a, b, r, im) for a, b in pairs for r in ratios for im in images if has(a, im, r) and has(b, im, r)
     ]
     skipped = [
-        {"pair": [a, b], "ratio": r, "reason": "no image has outputs of both at this ratio"}
+        {
+            "pair": [a, b],
+            "ratio": _as_json(r),
+            "reason": "no image has outputs of both at this ratio",
+        }
         for a, b in pairs
         for r in ratios
         if not any(c[:3] == (a, b, r) for c in comparisons)
@@ -517,7 +579,7 @@ def _plan(
                 f"; {_PUBLISHED}{pub[0]} exists at ratios {', '.join(f'{x:g}' for x in at)}" if pub else ""
             )
             raise ValueError(
-                f"pair {a}:{b} gives no comparison at ratios {', '.join(f'{r:g}' for r in ratios)} "
+                f"pair {a}:{b} gives no comparison at ratios {', '.join(_ratio_text(r) for r in ratios)} "
                 f"on these {len(images)} images{where}"
             )
     return comparisons, skipped
@@ -538,7 +600,7 @@ def _compute_outputs(
     progress: bool,
     axis: Any = None,
     faces: Any = None,
-) -> tuple[dict[str, np.ndarray], dict[tuple[str, str, float], np.ndarray], list[dict[str, Any]]]:
+) -> tuple[dict[str, np.ndarray], dict[tuple[str, str, Ratio], np.ndarray], list[dict[str, Any]]]:
     """Each (method, image, ratio) output once: the inputs, the outputs, and the failures."""
     from PIL import Image
     from tqdm import tqdm
@@ -551,7 +613,7 @@ def _compute_outputs(
     from .methods import run_method
 
     inputs: dict[str, np.ndarray] = {}
-    outputs: dict[tuple[str, str, float], np.ndarray] = {}
+    outputs: dict[tuple[str, str, Ratio], np.ndarray] = {}
     failures: list[dict[str, Any]] = []
     needed = list(dict.fromkeys((m, c[3], c[2]) for c in comparisons for m in c[:2]))
     for method, image, ratio in tqdm(needed, desc="methods", unit="output", disable=not progress):
@@ -574,7 +636,8 @@ def _compute_outputs(
             raise
         except Exception as err:  # recorded; the comparisons that need it are left out
             error = f"{type(err).__name__}: {err}"
-            failures.append({"method": method, "image": image, "ratio": ratio, "error": error})
+            jr = _as_json(ratio)
+            failures.append({"method": method, "image": image, "ratio": jr, "error": error})
             continue
         outputs[(method, image, ratio)] = res
     return inputs, outputs, failures
@@ -726,9 +789,12 @@ def _read_key(folder: Path) -> list[dict[str, Any]]:
     for no, line in enumerate(path.read_text().splitlines(), 1):
         if line.strip():
             try:
-                lines.append(json.loads(line))
+                obj = json.loads(line)
             except json.JSONDecodeError as err:
                 raise ValueError(f"{path}, line {no}: malformed JSON ({err.msg})") from None
+            if isinstance(obj, dict) and "ratio" in obj:
+                obj["ratio"] = _as_ratio(obj["ratio"])  # [h, w] pairs: hashable, comparable
+            lines.append(obj)
     return lines
 
 
@@ -821,7 +887,9 @@ def score_study(folder: str | os.PathLike[str], *, write: bool = True, force: bo
         meta = json.loads((root / "key" / "study.json").read_text())
     judgements, missing_files, unanswered = _collect(root, key)
     pairs = [tuple(p) for p in meta.get("pairs") or dict.fromkeys(tuple(line["pair"]) for line in key)]
-    ratios = meta.get("ratios") or sorted({float(line["ratio"]) for line in key})
+    ratios = [_as_ratio(r) for r in meta.get("ratios") or []] or list(
+        dict.fromkeys(sorted((line["ratio"] for line in key), key=lambda r: (isinstance(r, tuple), r)))
+    )
     comparisons = []
     all_items: list[list[str]] = []
     for first, second in pairs:
@@ -846,7 +914,7 @@ def score_study(folder: str | os.PathLike[str], *, write: bool = True, force: bo
             "sheets": len(key),
             "judgements": sum(len(js) for js in judgements.values()),
             "pairs": [list(p) for p in pairs],
-            "ratios": list(ratios),
+            "ratios": [_as_json(r) for r in ratios],
             "interval": "ci95: Wilson score interval over judgements; ci95_images: percentile bootstrap "
             f"over images ({_BOOTSTRAP} resamples, seed 0)",
             "data": meta.get("data"),
@@ -1029,13 +1097,14 @@ def _markdown(scores: dict[str, Any]) -> str:
     ]
     for c in scores["comparisons"]:
         lines.append(
-            f"| {c['first']} vs {c['second']} | {c['ratio']:g}x | {c['first_wins']} / {c['ties']} / "
+            f"| {c['first']} vs {c['second']} | {_ratio_text(_as_ratio(c['ratio']))} | "
+            f"{c['first_wins']} / {c['ties']} / "
             f"{c['second_wins']} | {_f(c['preference'])} | {_ci(c['ci95'])} | {_ci(c['ci95_images'])} "
             f"| {_f(c['majority'])} ({c['images_first']} of {c['images']}) | {_f(c['agreement'])} "
             f"| {_f(c['fleiss_kappa'])} |"
         )
     for b in scores["bradley_terry"]:
-        lines += ["", f"## Bradley-Terry at {b['ratio']:g}x", ""]
+        lines += ["", f"## Bradley-Terry at {_ratio_text(_as_ratio(b['ratio']))}", ""]
         if not b["methods"]:
             lines.append(b["note"])
             continue
@@ -1119,7 +1188,10 @@ def _cmd_make(args: argparse.Namespace) -> int:
         lambda: make_study(
             args.data,
             args.pair,
-            args.ratios,
+            [
+                *(args.ratios or ([] if args.height_ratios else [0.5])),
+                *((h, 1.0) for h in args.height_ratios or []),
+            ],
             args.raters,
             args.out,
             seed=args.seed,
@@ -1136,9 +1208,11 @@ def _cmd_make(args: argparse.Namespace) -> int:
         return code
     meta = json.loads((out / "key" / "study.json").read_text())
     for f in meta["failures"]:
-        print(f"objectir study: left out {f['method']} on {f['image']} at {f['ratio']:g}x: {f['error']}")
+        at = _ratio_text(_as_ratio(f["ratio"]))
+        print(f"objectir study: left out {f['method']} on {f['image']} at {at}: {f['error']}")
     for s in meta["skipped"]:
-        print(f"objectir study: no sheets for {':'.join(s['pair'])} at {s['ratio']:g}x: {s['reason']}")
+        at = _ratio_text(_as_ratio(s["ratio"]))
+        print(f"objectir study: no sheets for {':'.join(s['pair'])} at {at}: {s['reason']}")
     if meta["unchanged"]:
         print(
             f"objectir study: {len(meta['unchanged'])} comparison(s) left out, their two outputs within "
@@ -1189,7 +1263,15 @@ def register(subparsers: Any) -> None:
         help="methods to compare (repeatable): objectir (the default pipeline), an 'objectir eval' method "
         "key (solver, scale, crop, sc, ...), or published:CODE (e.g. published:cycleir)",
     )
-    m.add_argument("--ratios", type=_floats, default=[0.5], help="width ratios (default 0.5)")
+    m.add_argument(
+        "--ratios", type=_floats, default=None, help="width ratios (default 0.5 without --height-ratios)"
+    )
+    m.add_argument(
+        "--height-ratios",
+        type=_floats,
+        default=None,
+        help="height ratios (width kept), rated besides --ratios (only these when --ratios is not given)",
+    )
     m.add_argument("--raters", type=int, default=3, help="number of raters (default 3)")
     m.add_argument("--out", required=True, help="the study folder")
     m.add_argument("--seed", type=int, default=0, help="seed of sheet orders and sides (default 0)")
