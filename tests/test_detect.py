@@ -860,6 +860,25 @@ class TestMTCNNFaceDetector:
         with pytest.raises(ValueError, match=key):
             MTCNNFaceDetector(**{key: bad})
 
+    def test_combined_and_saliency_selection_match_their_definitions(self):
+        """The shared greedy_nms keeps, in the given order, each box overlapping no kept box by
+        more than the threshold, at most max_keep; checked against the definition."""
+        from objectir.detect.saliency import box_iou, greedy_nms
+
+        rng = np.random.default_rng(5)
+        xy = rng.uniform(0, 50, (40, 2))
+        boxes = np.concatenate([xy, xy + rng.uniform(5, 30, (40, 2))], 1)
+        order = rng.permutation(40)
+        for max_keep in (None, 3):
+            want: list[int] = []
+            for i in order:
+                if max_keep is not None and len(want) >= max_keep:
+                    break
+                if not want or box_iou(boxes[i : i + 1], boxes[want]).max() <= 0.3:
+                    want.append(int(i))
+            assert greedy_nms(boxes, 0.3, order, max_keep=max_keep).tolist() == want
+        assert greedy_nms(np.zeros((0, 4)), 0.5).tolist() == []
+
     @pytest.mark.parametrize("by_min", [False, True])
     def test_nms_is_greedy_suppression(self, by_min):
         """_nms keeps, best first, each box that overlaps no kept box by more than the threshold

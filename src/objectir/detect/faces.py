@@ -21,7 +21,7 @@ from torch import Tensor
 
 from .._checks import check_image
 from ._base import Detections, get_detector, register_detector
-from .saliency import SaliencyDetector, box_iou
+from .saliency import SaliencyDetector, box_iou, greedy_nms
 
 __all__ = ["BUNDLED_CASCADES", "CombinedDetector", "FaceDetector"]
 
@@ -234,23 +234,14 @@ class CombinedDetector:
         any_labels = any(r.labels is not None for run in runs for r in run)
         out = []
         for b in range(image.shape[0]):
-            boxes: list[np.ndarray] = []
-            scores: list[float] = []
-            labels: list[str] = []
-            for run in runs:
-                det = run[b]
-                bx = det.boxes.detach().cpu().double().numpy()
-                for k in range(len(det)):
-                    if self.max_boxes is not None and len(boxes) >= self.max_boxes:
-                        break
-                    if boxes and box_iou(bx[k : k + 1], np.stack(boxes)).max() > self.nms_iou:
-                        continue
-                    boxes.append(bx[k])
-                    scores.append(float(det.scores[k]))
-                    labels.append(det.labels[k] if det.labels is not None else "object")
-            bt = torch.as_tensor(np.array(boxes).reshape(-1, 4), dtype=image.dtype, device=image.device)
-            st = torch.as_tensor(scores, dtype=image.dtype, device=image.device).reshape(-1)
-            out.append(Detections(bt, st, labels if any_labels else None))
+            dets = [run[b] for run in runs]  # in priority order
+            boxes = np.concatenate([d.boxes.detach().cpu().double().numpy().reshape(-1, 4) for d in dets])
+            scores = np.concatenate([d.scores.detach().cpu().double().numpy().reshape(-1) for d in dets])
+            labels = [lb for d in dets for lb in (d.labels if d.labels is not None else ["object"] * len(d))]
+            keep = greedy_nms(boxes, self.nms_iou, max_keep=self.max_boxes)
+            bt = torch.as_tensor(boxes[keep].reshape(-1, 4), dtype=image.dtype, device=image.device)
+            st = torch.as_tensor(scores[keep], dtype=image.dtype, device=image.device).reshape(-1)
+            out.append(Detections(bt, st, [labels[i] for i in keep] if any_labels else None))
         return out
 
 

@@ -27,6 +27,7 @@ from torch import Tensor, nn
 
 from .._checks import check_image
 from ._base import Detections, register_detector
+from .saliency import greedy_nms
 
 __all__ = ["MTCNNFaceDetector"]
 
@@ -108,21 +109,8 @@ def _networks() -> tuple[_PNet, _RNet, _ONet]:
 
 def _nms(boxes: np.ndarray, scores: np.ndarray, threshold: float, by_min: bool = False) -> np.ndarray:
     """Indices kept by greedy non-maximum suppression, best first (overlap over the union, or over
-    the smaller box with ``by_min``). Memory linear in the number of boxes."""
-    order = np.argsort(-scores, kind="stable")
-    b = boxes[order].astype(np.float64)
-    area = np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
-    rest = np.arange(len(b))
-    keep = []
-    while rest.size:
-        i, rest = rest[0], rest[1:]
-        keep.append(i)
-        iw = np.clip(np.minimum(b[i, 2], b[rest, 2]) - np.maximum(b[i, 0], b[rest, 0]), 0, None)
-        ih = np.clip(np.minimum(b[i, 3], b[rest, 3]) - np.maximum(b[i, 1], b[rest, 1]), 0, None)
-        inter = iw * ih
-        den = np.minimum(area[i], area[rest]) if by_min else area[i] + area[rest] - inter
-        rest = rest[inter / np.maximum(den, 1e-9) <= threshold]
-    return order[np.asarray(keep, dtype=np.int64)]
+    the smaller box with ``by_min``)."""
+    return greedy_nms(boxes, threshold, np.argsort(-scores, kind="stable"), by_min=by_min)
 
 
 def _square(b: Tensor) -> Tensor:

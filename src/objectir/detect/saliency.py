@@ -260,6 +260,42 @@ def box_iou(a: Any, b: Any) -> np.ndarray:
     return out
 
 
+def greedy_nms(
+    boxes: Any,
+    threshold: float,
+    order: Any = None,
+    *,
+    by_min: bool = False,
+    max_keep: int | None = None,
+) -> np.ndarray:
+    """Greedy non-maximum suppression: the indices of the boxes kept, in ``order``.
+
+    Each box, in ``order`` (default: as given; pass ``np.argsort(-scores, kind="stable")`` for
+    best first), is kept unless it overlaps a box kept before it by more than ``threshold``:
+    intersection over union, or with ``by_min`` intersection over the smaller box's area. At
+    most ``max_keep`` boxes are kept. Memory is linear in the number of boxes.
+
+    Example:
+        >>> greedy_nms([[0, 0, 2, 2], [0, 0, 2, 1], [5, 5, 6, 6]], 0.4).tolist()
+        [0, 2]
+        >>> greedy_nms([[0, 0, 2, 2], [0, 0, 2, 1], [5, 5, 6, 6]], 0.4, [1, 0, 2]).tolist()
+        [1, 0, 2]
+    """
+    b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
+    rest = np.arange(len(b)) if order is None else np.asarray(order, dtype=np.int64).reshape(-1)
+    area = np.clip(b[:, 2] - b[:, 0], 0, None) * np.clip(b[:, 3] - b[:, 1], 0, None)
+    keep: list[int] = []
+    while rest.size and (max_keep is None or len(keep) < max_keep):
+        i, rest = int(rest[0]), rest[1:]
+        keep.append(i)
+        iw = np.clip(np.minimum(b[i, 2], b[rest, 2]) - np.maximum(b[i, 0], b[rest, 0]), 0, None)
+        ih = np.clip(np.minimum(b[i, 3], b[rest, 3]) - np.maximum(b[i, 1], b[rest, 1]), 0, None)
+        inter = iw * ih
+        den = np.minimum(area[i], area[rest]) if by_min else area[i] + area[rest] - inter
+        rest = rest[inter / np.maximum(den, 1e-12) <= threshold]
+    return np.asarray(keep, dtype=np.int64)
+
+
 def _select(
     boxes: np.ndarray,
     scores: np.ndarray,
@@ -268,17 +304,14 @@ def _select(
     min_rel: float,
     min_score: float = 0.0,
 ) -> np.ndarray:
-    """Greedy non-maximum suppression: best first, skip overlaps above ``nms_iou`` and weak boxes."""
-    keep: list[int] = []
-    for i in np.argsort(-scores, kind="stable"):
-        if scores[i] <= max(min_score, 0.0) or len(keep) >= max_boxes:
-            break
-        if keep and scores[i] < min_rel * scores[keep[0]]:
-            break
-        if keep and box_iou(boxes[i : i + 1], boxes[keep]).max() > nms_iou:
-            continue
-        keep.append(int(i))
-    return np.array(keep, dtype=np.int64)
+    """Greedy non-maximum suppression, best first, of the boxes scoring above ``min_score`` and at
+    least ``min_rel`` times the best score."""
+    order = np.argsort(-scores, kind="stable")
+    if not order.size or scores[order[0]] <= max(min_score, 0.0):
+        return np.zeros(0, dtype=np.int64)
+    floor = max(min_score, 0.0)
+    strong = order[(scores[order] > floor) & (scores[order] >= min_rel * scores[order[0]])]
+    return greedy_nms(boxes, nms_iou, strong, max_keep=max_boxes)
 
 
 class SaliencyDetector:
