@@ -279,7 +279,7 @@ def greedy_nms(
         >>> greedy_nms([[0, 0, 2, 2], [0, 0, 2, 1], [5, 5, 6, 6]], 0.4).tolist()
         [0, 2]
         >>> greedy_nms([[0, 0, 2, 2], [0, 0, 2, 1], [5, 5, 6, 6]], 0.4, [1, 0, 2]).tolist()
-        [1, 0, 2]
+        [1, 2]
     """
     b = np.asarray(boxes, dtype=np.float64).reshape(-1, 4)
     rest = np.arange(len(b)) if order is None else np.asarray(order, dtype=np.int64).reshape(-1)
