@@ -220,6 +220,15 @@ class TestMakeStudy:
         assert ("published:toy", "[0.5, 1.0]") not in rows
         md = (study / "scores.md").read_text()
         assert "| scale vs crop | height 0.5x | 0 / 0 / 6 |" in md and "| 0.75x0.5 |" in md
+        # one scale factor on a sheet: the input H pixels tall, half-height results H / 2 (and the
+        # results' row H / 2 shorter than with full-height results); the sheet is what the key says
+        line = next(x for x in key if x["ratio"] == [0.5, 1.0] and x["image"] == "b.png")
+        a, b = (np.asarray(Image.open(out / line[s + "_output"]).convert("RGB")) for s in "AB")
+        with Image.open(study / f"rater_{line['rater']}" / line["file"]) as im:
+            np.testing.assert_array_equal(np.asarray(im.convert("RGB")), np.asarray(_sheet(img, a, b, H)))
+        assert _sheet(img, img, img, H).height - _sheet(img, a, b, H).height == H // 2
+        full = _sheet(img, img, img, H).height  # a width change: all three H tall, as before
+        assert _sheet(img, img[:, :32], img[:, 32:], H).height == full
 
     @pytest.mark.parametrize("ratios", [[(1.0, 1.0)], [(0.5,)], [True], ["x"], [(0.5, -1.0)], []])
     def test_bad_ratios(self, data: Path, tmp_path: Path, ratios: list[Any]) -> None:

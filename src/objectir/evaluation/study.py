@@ -207,10 +207,14 @@ def _fit_height(img: np.ndarray, height: int) -> Any:
 
 
 def _sheet(image: np.ndarray, a: np.ndarray, b: np.ndarray, height: int) -> Any:
-    """The input on top; ``A`` and ``B`` side by side below, all ``height`` pixels tall."""
+    """The input on top; ``A`` and ``B`` side by side below; all three scaled by one factor, which
+    makes the tallest ``height`` pixels tall (all three, in a width change): a height change shows
+    the results at their true size relative to the input."""
     from PIL import Image, ImageDraw
 
-    top, ia, ib = (_fit_height(x, height) for x in (image, a, b))
+    tallest = max(x.shape[0] for x in (image, a, b))
+    top, ia, ib = (_fit_height(x, max(1, round(x.shape[0] * height / tallest))) for x in (image, a, b))
+    row_h = max(ia.height, ib.height)
     gap = max(6, height // 30)
     margin = 2 * gap
     font = _font(max(12, height // 12))
@@ -218,7 +222,7 @@ def _sheet(image: np.ndarray, a: np.ndarray, b: np.ndarray, height: int) -> Any:
     label_h = max(draw_probe.textbbox((0, 0), t, font=font)[3] for t in ("A", "B")) + gap
     row_w = ia.width + gap + ib.width
     width = max(top.width, row_w) + 2 * margin
-    total_h = margin + top.height + 2 * gap + label_h + height + margin
+    total_h = margin + top.height + 2 * gap + label_h + row_h + margin
     sheet = Image.new("RGB", (width, total_h), _BACKGROUND)
     sheet.paste(top, ((width - top.width) // 2, margin))
     y_label = margin + top.height + 2 * gap
@@ -286,9 +290,9 @@ def make_study(
     Convention:
         ``ratio`` is target width / source width (height kept), or ``(height_ratio,
         width_ratio)`` for a height or two-axis change. A sheet shows the input on top
-        and ``A`` and ``B`` side by side below, each scaled (Lanczos) to ``height`` pixels tall,
-        the input by the same factor as the results, on a light-grey background; labelled only
-        ``A`` and ``B``.
+        and ``A`` and ``B`` side by side below, all three scaled (Lanczos) by the one factor that
+        makes the tallest ``height`` pixels tall (so in a width change all three are), on a
+        light-grey background; labelled only ``A`` and ``B``.
 
     Args:
         data: folder with images and annotations (see :func:`~objectir.evaluation.load_dataset`);
