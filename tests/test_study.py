@@ -16,7 +16,15 @@ from PIL import Image
 import objectir.evaluation.methods as ev_methods
 from objectir.cli import main
 from objectir.evaluation import run_method
-from objectir.evaluation.study import INSTRUCTION, _agreement, _sheet, _wilson, make_study, score_study
+from objectir.evaluation.study import (
+    INSTRUCTION,
+    _agreement,
+    _sheet,
+    _wilson,
+    make_study,
+    score_study,
+    split_study,
+)
 
 # three generated images, widths divisible by 4 so every ratio gives a whole-pixel width
 IMAGES = {
@@ -400,6 +408,90 @@ class TestStatistics:
         """Two sheets, one agreed and one split: agreement 1/2, kappa (1/2 - 5/8) / (3/8) = -1/3."""
         agree, kappa, n = _agreement([["first", "first"], ["first", "second"], ["tie"]])
         assert n == 2 and agree == 0.5 and kappa == pytest.approx(-1 / 3)
+
+
+class TestSplit:
+    def test_parts_cover_each_raters_sheets_once(self, data: Path, tmp_path: Path) -> None:
+        """Each rater's sheets go to runs of consecutive sheets, the first ones larger, with
+        their sheets, instructions naming them and a template; nothing else changes."""
+        study = make_study(data, ["scale:crop"], [0.5, 1.5], 2, tmp_path / "s", height=H)
+        before = sorted(str(p.relative_to(study)) for p in study.rglob("*"))
+        folders = split_study(study, 4)
+        assert [f.relative_to(study).as_posix() for f in folders] == [
+            f"rater_{k}/part_{j}" for k in (1, 2) for j in (1, 2, 3, 4)
+        ]
+        for k in (1, 2):
+            parts = [
+                sorted(p.name for p in (study / f"rater_{k}" / f"part_{j}").glob("pair_*"))
+                for j in (1, 2, 3, 4)
+            ]
+            assert [len(p) for p in parts] == [2, 2, 1, 1] and [f for p in parts for f in p] == [
+                f"pair_{i:03d}.png" for i in range(1, 7)
+            ]
+            for j, files in enumerate(parts, 1):
+                folder = study / f"rater_{k}" / f"part_{j}"
+                for f in files:
+                    assert (folder / f).read_bytes() == (study / f"rater_{k}" / f).read_bytes()
+                text = (folder / "INSTRUCTIONS.md").read_text()
+                assert INSTRUCTION in text and f"This folder holds {len(files)} sheets, `{files[0]}`" in text
+                assert [
+                    json.loads(x)["file"] for x in (folder / "answers.jsonl").read_text().splitlines()
+                ] == files
+        after = {str(p.relative_to(study)) for p in study.rglob("*")}
+        assert set(before) <= after and all("part_" in p for p in after - set(before))
+
+    def test_score_reads_the_parts(self, data: Path, tmp_path: Path) -> None:
+        """Answers in the parts count as the rater's; a sheet answered twice and a part without
+        answers are reported; splitting again needs force."""
+        study = make_study(data, ["scale:crop"], [0.5, 1.5], 2, tmp_path / "s", height=H)
+        split_study(study, 2)
+        key = key_of(study)
+        for line in key:
+            folder = next(
+                p for p in (study / f"rater_{line['rater']}").glob("part_*") if (p / line["file"]).exists()
+            )
+            path = folder / "answers.jsonl"
+            lines = [json.loads(x) for x in path.read_text().splitlines()]
+            for x in lines:
+                if x["file"] == line["file"]:
+                    x["choice"] = "A" if line["A"] == "crop" else "B"
+            path.write_text("".join(json.dumps(x) + "\n" for x in lines))
+        scores = score_study(study)
+        assert scores["study"]["judgements"] == 12 and scores["missing"]["unanswered_total"] == 0
+        assert all(c["preference"] == 0.0 for c in scores["comparisons"])  # crop always chosen
+        first = key[0]
+        (study / f"rater_{first['rater']}" / "answers.jsonl").write_text(
+            json.dumps({"file": first["file"], "choice": "="}) + "\n"
+        )
+        with pytest.raises(
+            ValueError, match=f"{first['file']} of rater_{first['rater']} is answered in both"
+        ):
+            score_study(study, force=True)
+        with pytest.raises(FileExistsError, match="already split"):
+            split_study(study, 3)
+        split_study(study, 3, force=True)  # the parts' answers are gone
+        (study / f"rater_{first['rater']}" / "answers.jsonl").unlink()
+        (study / "rater_2" / "part_3" / "answers.jsonl").unlink()
+        scores = score_study(study, force=True)
+        assert scores["study"]["judgements"] == 0
+        assert "rater_2/part_3/answers.jsonl" in scores["missing"]["answer_files"]
+
+    @pytest.mark.parametrize("parts", [0, 7, True, 1.5])
+    def test_bad_parts(self, data: Path, tmp_path: Path, parts: Any) -> None:
+        """``parts`` must be an int from 1 to the sheets per rater."""
+        study = make_study(data, ["scale:crop"], [0.5, 1.5], 1, tmp_path / "s", height=H)
+        with pytest.raises(ValueError, match="parts must be an int from 1 to the sheets per rater"):
+            split_study(study, parts)
+        with pytest.raises(FileNotFoundError, match="not a study"):
+            split_study(tmp_path, 2)
+
+    def test_cli(self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+        """objectir study split: 0, then 1 without --force, 2 for a bad --parts."""
+        study = make_study(data, ["scale:crop"], [0.5], 1, tmp_path / "s", height=H)
+        assert main(["study", "split", str(study), "--parts", "3"]) == 0
+        assert "wrote 3 part folder(s)" in capsys.readouterr().out
+        assert main(["study", "split", str(study), "--parts", "3"]) == 1
+        assert main(["study", "split", str(study), "--parts", "9", "--force"]) == 2
 
 
 class TestCli:

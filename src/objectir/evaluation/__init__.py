@@ -38,7 +38,7 @@ from .data import Sample, load_dataset, load_published
 from .methods import MethodOutput, available_methods, run_method
 from .report import RESULT_FILES, SUMMARY_FIELDS, EvalReport
 from .runner import DEFAULT_RATIOS, evaluate
-from .study import make_study, score_study
+from .study import make_study, score_study, split_study
 
 __all__ = [
     "DEFAULT_RATIOS",
@@ -55,4 +55,5 @@ __all__ = [
     "register",
     "run_method",
     "score_study",
+    "split_study",
 ]

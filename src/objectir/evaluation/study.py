@@ -11,6 +11,8 @@ Folder layout of a study ``DIR``::
     DIR/rater_1/pair_001.png ...   sheets: the input on top, A and B below, no method names
     DIR/rater_1/INSTRUCTIONS.md    the instruction and the answers format
     DIR/rater_1/answers.jsonl      a template, one line per sheet, for the rater to fill in
+    DIR/rater_1/part_1/ ...        with :func:`split_study`: a rater's sheets split between
+                                   reviewers, each part a folder as above
     DIR/key/key.jsonl              which method is A and B on every rater's sheet (never shown)
     DIR/key/study.json             how the study was made (data, pairs, ratios, seed, ...)
     DIR/key/outputs/*.png          every method's output, computed once, shared by all raters
@@ -49,7 +51,7 @@ import numpy as np
 
 from .._io import atomic_write, write_text
 
-__all__ = ["INSTRUCTION", "make_study", "register", "score_study"]
+__all__ = ["INSTRUCTION", "make_study", "register", "score_study", "split_study"]
 
 #: The neutral instruction given to every rater (also written into each rater's INSTRUCTIONS.md).
 INSTRUCTION = (
@@ -237,13 +239,19 @@ def _sheet(image: np.ndarray, a: np.ndarray, b: np.ndarray, height: int) -> Any:
     return sheet
 
 
-def _rater_instructions(n_sheets: int, digits: int) -> str:
+def _rater_instructions(n_sheets: int, digits: int, files: Sequence[str] | None = None) -> str:
+    """A rater's INSTRUCTIONS.md: all ``n_sheets`` sheets, or those ``files`` of a part."""
     first, last = f"pair_{1:0{digits}d}.png", f"pair_{n_sheets:0{digits}d}.png"
+    which = f"There are {n_sheets} sheets, `{first}` to `{last}`."
+    if files is not None:
+        first, last = files[0], files[-1]
+        which = f"This folder holds {len(files)} sheets, `{first}` to `{last}`."
+    second = f"pair_{2:0{digits}d}.png" if files is None else (files[1] if len(files) > 1 else first)
     return f"""# Instructions
 
 {INSTRUCTION}
 
-There are {n_sheets} sheets, `{first}` to `{last}`. Look at them in this order, each on its own,
+{which} Look at them in this order, each on its own,
 at a size where you see the whole sheet.
 
 ## Your answers
@@ -253,7 +261,7 @@ Replace `null` after `"choice"` with `"A"`, `"B"` or `"="`. Optionally set `"str
 (slight preference), 2 (clear) or 3 (strong), and write a few words in `"reason"`:
 
     {{"file": "{first}", "choice": "A", "strength": 2, "reason": "the person in B is squashed"}}
-    {{"file": "pair_{2:0{digits}d}.png", "choice": "=", "strength": null, "reason": ""}}
+    {{"file": "{second}", "choice": "=", "strength": null, "reason": ""}}
 
 Leave a line with `"choice": null` if you skip a sheet. Send back the whole file.
 """
@@ -672,6 +680,75 @@ def _install(tmp: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def split_study(study: str | os.PathLike[str], parts: int, *, force: bool = False) -> list[Path]:
+    """Split each rater's sheets between ``parts`` reviewers: ``rater_K/part_J/`` folders.
+
+    A rater's sheets, in their order, are cut into ``parts`` runs of consecutive sheets (the first
+    runs one sheet longer where they do not divide evenly); each ``part_J`` folder gets copies of
+    its sheets, an ``INSTRUCTIONS.md`` naming them and an ``answers.jsonl`` template, so that one
+    reviewer can be given just that folder. :func:`score_study` reads the parts' answers together with
+    ``rater_K/answers.jsonl`` as that rater's (a sheet answered in two places is an error).
+
+    Args:
+        study: a study folder written by :func:`make_study`.
+        parts: reviewers per rater (at least 1, at most the sheets per rater).
+        force: replace existing part folders (their answers included).
+
+    Returns:
+        The part folders, rater by rater.
+
+    Raises:
+        FileNotFoundError: ``study`` is not a study. ValueError: a bad ``parts``.
+        FileExistsError: part folders exist and ``force`` is false.
+
+    Example:
+        >>> import json, tempfile; from pathlib import Path; from PIL import Image
+        >>> root = Path(tempfile.mkdtemp()); (root / "images").mkdir()
+        >>> Image.new("RGB", (48, 32), "teal").save(root / "images" / "a.png")
+        >>> ann = {"images": [{"file": "a.png", "boxes": [{"xyxy": [4, 4, 20, 28]}]}]}
+        >>> _ = (root / "annotations.json").write_text(json.dumps(ann))
+        >>> study = make_study(root, ["scale:crop"], [0.5, 1.5, 0.75], 1, root / "study", height=32)
+        >>> [(d.name, sorted(p.name for p in d.glob("pair_*"))) for d in split_study(study, 2)]
+        [('part_1', ['pair_001.png', 'pair_002.png']), ('part_2', ['pair_003.png'])]
+    """
+    root = Path(study)
+    if not _is_study(root):
+        raise FileNotFoundError(f"{root} is not a study written by objectir study make (no key/study.json)")
+    key = _read_key(root)
+    by_rater: dict[int, list[str]] = defaultdict(list)
+    for line in key:
+        by_rater[int(line["rater"])].append(line["file"])
+    n = min((len(v) for v in by_rater.values()), default=0)
+    if isinstance(parts, bool) or not isinstance(parts, int) or not 1 <= parts <= max(n, 1):
+        raise ValueError(f"parts must be an int from 1 to the sheets per rater ({n}), got {parts!r}")
+    existing = sorted(str(p) for k in by_rater for p in (root / f"rater_{k}").glob("part_*"))
+    if existing and not force:
+        raise FileExistsError(
+            f"{root} is already split ({existing[0]} ...); pass --force to split it again "
+            "(the parts' answers are lost)"
+        )
+    digits = max(3, len(str(n)))
+    folders = []
+    for k in sorted(by_rater):
+        rater = root / f"rater_{k}"
+        for old in rater.glob("part_*"):
+            shutil.rmtree(old)
+        files = sorted(by_rater[k])
+        sizes = [len(files) // parts + (j < len(files) % parts) for j in range(parts)]  # first ones larger
+        bounds = np.concatenate([[0], np.cumsum(sizes)])
+        for j in range(parts):
+            mine = files[bounds[j] : bounds[j + 1]]
+            folder = rater / f"part_{j + 1}"
+            folder.mkdir()
+            for f in mine:
+                shutil.copyfile(rater / f, folder / f)
+            template = [json.dumps({"file": f, "choice": None, "strength": None, "reason": ""}) for f in mine]
+            write_text(folder / "answers.jsonl", "\n".join(template) + "\n")
+            write_text(folder / "INSTRUCTIONS.md", _rater_instructions(len(files), digits, mine))
+            folders.append(folder)
+    return folders
+
+
 # ----------------------------------------------------------------------------- statistics
 
 
@@ -958,11 +1035,25 @@ def _collect(
     for k in sorted(by_rater):
         name, sheets = f"rater_{k}", by_rater[k]
         path = root / name / "answers.jsonl"
-        if not path.is_file():
+        part_files = sorted(
+            (root / name).glob("part_*/answers.jsonl"), key=lambda p: int(p.parent.name[5:] or 0)
+        )
+        missing_files += [
+            f"{name}/{d.name}/answers.jsonl"
+            for d in sorted((root / name).glob("part_*"))
+            if d.is_dir() and not (d / "answers.jsonl").is_file()
+        ]
+        if not path.is_file() and not part_files:
             missing_files.append(f"{name}/answers.jsonl")
             unanswered[name] = len(sheets)
             continue
-        answers = _read_answers(path, set(sheets), name)
+        answers: dict[str, dict[str, Any]] = {}
+        where: dict[str, Path] = {}
+        for f in [path] * path.is_file() + part_files:  # a rater's own file, then its parts'
+            for fname, ans in _read_answers(f, set(sheets), name).items():
+                if fname in answers:
+                    raise ValueError(f"{fname} of {name} is answered in both {where[fname]} and {f}")
+                answers[fname], where[fname] = ans, f
         unanswered[name] = len(sheets) - len(answers)
         for fname, ans in answers.items():
             line = sheets[fname]
@@ -1240,6 +1331,14 @@ def _cmd_score(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_split(args: argparse.Namespace) -> int:
+    folders, code = _run(lambda: split_study(args.folder, args.parts, force=args.force))
+    if code:
+        return code
+    print(f"wrote {len(folders)} part folder(s): {folders[0]} ... {folders[-1]}")
+    return 0
+
+
 def register(subparsers: Any) -> None:
     """Add ``objectir study make`` and ``objectir study score`` (a plugin of :mod:`objectir.cli`)."""
     from .cli import _floats
@@ -1320,3 +1419,13 @@ def register(subparsers: Any) -> None:
     s.add_argument("--force", action="store_true", help="overwrite existing scores")
     s.add_argument("-q", "--quiet", action="store_true", help="no table on stdout")
     s.set_defaults(func=_cmd_score)
+    sp = sub.add_parser(
+        "split",
+        help="split each rater's sheets between several reviewers",
+        description="Write DIR/rater_K/part_J/ (a run of the rater's sheets, INSTRUCTIONS.md, answers.jsonl) "
+        "for PARTS reviewers per rater; 'score' reads their answers as the rater's.",
+    )
+    sp.add_argument("folder", metavar="DIR", help="the study folder")
+    sp.add_argument("--parts", type=int, required=True, help="reviewers per rater")
+    sp.add_argument("--force", action="store_true", help="split again (the parts' answers are lost)")
+    sp.set_defaults(func=_cmd_split)
