@@ -66,6 +66,27 @@ class TestRetargetCommand:
             main(["retarget", str(src), "-o", str(tmp_path / "x.png"), "--ratio", "0.5", "--faces", "haar"])
         assert exc.value.code == 2 and "--faces" in capsys.readouterr().err
 
+    def test_faces_cascades_without_opencv(
+        self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        """--faces cascades without OpenCV exits 2 naming --faces and the extra; nothing is written."""
+        import sys
+
+        from objectir.retarget import _face_detector
+
+        monkeypatch.setitem(sys.modules, "cv2", None)
+        _face_detector.cache_clear()  # a detector built earlier with OpenCV would hide its absence
+        try:
+            out = tmp_path / "out.png"
+            assert (
+                main(["retarget", str(photo), "-o", str(out), "--ratio", "0.5", "--faces", "cascades"]) == 2
+            )
+            err = capsys.readouterr().err
+            assert err.startswith("objectir retarget: --faces cascades:") and "objectir[opencv]" in err
+            assert not out.exists()
+        finally:
+            _face_detector.cache_clear()
+
     def test_refuses_overwrite(self, photo: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
         """An existing output is not overwritten without --force, and is overwritten with it."""
         out = tmp_path / "out.png"

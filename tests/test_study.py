@@ -516,6 +516,23 @@ class TestCli:
         assert "line 1: malformed JSON" in capsys.readouterr().err
         assert main(["study", "score", str(tmp_path)]) == 2
 
+    def test_faces_cascades_without_opencv(
+        self, data: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+    ) -> None:
+        """study make --faces cascades without OpenCV exits 2 with one line naming the extra."""
+        from objectir.retarget import _face_detector
+
+        monkeypatch.setitem(sys.modules, "cv2", None)
+        _face_detector.cache_clear()
+        try:
+            args = ["study", "make", str(data), "--pair", "objectir:scale", "--faces", "cascades"]
+            assert main([*args, "--raters", "1", "--height", str(H), "--out", str(tmp_path / "s"), "-q"]) == 2
+            err = capsys.readouterr().err
+            assert err.startswith("objectir study:") and "objectir[opencv]" in err and err.count("\n") == 1
+            assert not (tmp_path / "s").exists()
+        finally:
+            _face_detector.cache_clear()
+
     def test_height_ratios(self, data: Path, tmp_path: Path) -> None:
         """``--height-ratios`` alone rates only height changes; with ``--ratios`` both."""
         base = ["study", "make", str(data), "--pair", "scale:crop", "--raters", "1", "--height", str(H), "-q"]

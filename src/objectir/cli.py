@@ -159,7 +159,10 @@ def _cmd_retarget(args: argparse.Namespace) -> int:
         except (ValueError, OSError) as err:
             return _fail(f"--importance: {err}")
     faces: Any = {"default": True, "none": False}.get(args.faces, args.faces)
-    r = Retargeter(grid=args.grid, detector=detector, enlargement=args.enlargement, faces=faces)
+    try:  # faces="cascades" without OpenCV fails here, naming the extra to install
+        r = Retargeter(grid=args.grid, detector=detector, enlargement=args.enlargement, faces=faces)
+    except ImportError as err:
+        return _fail(f"--faces {args.faces}: {err}")
     from tqdm import tqdm  # type: ignore[import-untyped, unused-ignore]
 
     bar = tqdm(pairs, desc="retarget", unit="img", disable=len(pairs) < 2 or args.quiet)

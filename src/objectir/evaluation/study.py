@@ -1243,7 +1243,7 @@ def _run(fn: Callable[[], Any]) -> tuple[Any, int]:
     except FileExistsError as err:
         print(f"objectir study: {err}", file=sys.stderr)
         return None, 1
-    except (FileNotFoundError, ValueError) as err:
+    except (FileNotFoundError, ValueError, ImportError) as err:  # ImportError: --faces cascades, no OpenCV
         print(f"objectir study: {err}", file=sys.stderr)
         return None, 2
 
