@@ -316,7 +316,8 @@ def make_study(
         seed: seed of the sheet orders and side assignments (an int >= 0).
         limit: only the first ``limit`` images.
         force: replace an existing study at ``out``.
-        height: display height of the results in pixels.
+        height: display height in pixels of the tallest of the input and the results (of all
+            three in a width change).
         progress: show progress bars.
         axis: options of the axis method for the ``"objectir"`` side: an
             :class:`~objectir.axis.AxisConfig` (``retarget(image, ratio,
@@ -1379,7 +1380,12 @@ def register(subparsers: Any) -> None:
     m.add_argument("--out", required=True, help="the study folder")
     m.add_argument("--seed", type=int, default=0, help="seed of sheet orders and sides (default 0)")
     m.add_argument("--limit", type=int, default=None, help="only the first N images")
-    m.add_argument("--height", type=int, default=360, help="display height of the results (default 360)")
+    m.add_argument(
+        "--height",
+        type=int,
+        default=360,
+        help="display height of the tallest of the input and results (default 360)",
+    )
     m.add_argument("--force", action="store_true", help="replace an existing study (answers included)")
     m.add_argument(
         "--axis",
