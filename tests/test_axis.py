@@ -302,6 +302,36 @@ class TestSolveAxisMesh:
         assert tgt.size == (45, 60) and float(tgt.vertices[..., 0].max()) == 60.0
         assert float(tgt.vertices[..., 1].max()) == 45.0
 
+    def test_two_axis_is_plain_scaling_and_one_axis(self) -> None:
+        """A change of both axes the same way is plain scaling by the factor they share, then the
+        other axis retargeted by the rest: (0.75, 0.5) scales rows uniformly to 0.75 (no row
+        cropped or squeezed) and retargets the columns by 2/3; the same change of both axes is
+        plain scaling; a growing and a shrinking axis are each retargeted. ``shared_scale=False``
+        retargets both axes by their own ratios."""
+        from objectir.axis import shared_scale
+
+        img = _banner()  # plain rows above and below a textured band: the rows would give way
+        src, tgt, info = solve_axis_mesh(img, torch.zeros(0, 4), (48, 64))
+        ys, yt = src.vertices[0, :, 0, 1], tgt.vertices[0, :, 0, 1]
+        assert torch.allclose(yt, ys * 0.75) and float(ys[0]) == 0.0 and float(ys[-1]) == 64.0
+        assert info["shared_scale"] == 0.75 and info["crop"][2:] == [0.0, 0.0] and "scales_y" not in info
+        assert tgt.size == (48, 64) and not bool(tgt.folded().any())
+        assert float(tgt.vertices[..., 0].max()) == 64.0
+        assert sum(info["scales_x"]) * 128 / 64 == pytest.approx(64.0, rel=1e-6)  # true scales
+        old = AxisConfig(shared_scale=False)
+        s2, t2, i2 = solve_axis_mesh(img, torch.zeros(0, 4), (48, 64), old)
+        rows = t2.vertices[0, :, 0, 1] - s2.vertices[0, :, 0, 1] * 0.75
+        assert "shared_scale" not in i2 and ("scales_y" in i2) and float(rows.abs().max()) > 1.0
+        s3, t3, i3 = solve_axis_mesh(img, torch.zeros(0, 4), (32, 64))  # (0.5, 0.5): plain scaling
+        assert torch.allclose(t3.vertices, s3.vertices * 0.5) and i3["crop"] == [0.0] * 4
+        _, t4, i4 = solve_axis_mesh(img, torch.zeros(0, 4), (80, 96))  # (1.25, 0.75): both retargeted
+        assert "shared_scale" not in i4 and "scales_x" in i4 and "scales_y" in i4 and t4.size == (80, 96)
+        assert shared_scale(1.25, 2.0) == 1.25 and shared_scale(1.0, 0.5) == 1.0
+        # ratios that differ by the rounding of whole-pixel sizes only: plain scaling too
+        s5, t5, i5 = solve_axis_mesh(img, torch.zeros(0, 4), (31, 63))  # 0.484 x 0.492
+        assert "scales_x" not in i5 and "scales_y" not in i5 and t5.size == (31, 63)
+        assert torch.allclose(t5.vertices[..., 0], s5.vertices[..., 0] * 63 / 128)
+
     def test_deterministic(self) -> None:
         """The same input gives bit-identical meshes."""
         a = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))

@@ -7,7 +7,8 @@ via axis-aligned deformation", 2012, in one dimension): columns that hold object
 strong image structure resist change, plain columns give way, and neighbouring columns change
 smoothly. A bounded crop of unimportant margins is one more operator (as in Rubinstein et al.'s
 multi-operator retargeting, 2009): it is taken when cutting a margin costs less than squeezing
-what lies between. A height change is the same on rows; a two-axis change solves both.
+what lies between. A height change is the same on rows. A two-axis change is plain scaling by the
+factor both axes share and the same on the other axis for the rest (:func:`shared_scale`).
 
 The result is a pair of :class:`~objectir.mesh.Mesh` (the source mesh on the kept window of the
 input, the target mesh on the output rectangle), warped quad by quad as every objectir method.
@@ -40,6 +41,7 @@ __all__ = [
     "axis_scales",
     "banded_resample",
     "banded_scales",
+    "shared_scale",
     "solve_axis_mesh",
     "straight_lines",
 ]
@@ -137,6 +139,12 @@ class AxisConfig:
         top_fraction: a cell's statistic of each map is the mean of its strongest rows (columns
             for a height change), this fraction of them: small, a small object (a kite, a
             person far away) counts as much as one that fills the column.
+        shared_scale: a two-axis change is plain scaling by the factor both axes share, and
+            the axis method only for the rest: when both axes shrink (grow), the whole image is
+            scaled by the larger (smaller) ratio and only the other axis is retargeted, by the
+            ratio of the two (``(0.75, 0.5)``: scaled to 0.75, then the width retargeted by
+            2/3). ``False``: each axis is retargeted by its own ratio (the default until
+            2026-12-15; it squeezed and cropped rows where plain scaling would do).
 
     :data:`BANDED` is the banded variant that was rated blind (``docs/benchmarks.md``).
     """
@@ -173,6 +181,7 @@ class AxisConfig:
     face_crop: float = 0.0
     zoom: float = 1.0
     zoom_cost: float = 1.0
+    shared_scale: bool = True
 
     def __post_init__(self) -> None:
         # name -> (test of a number, what it must be, whether None means "as the default")
@@ -712,6 +721,24 @@ def _lines(start: float, end: float, scales: np.ndarray, out_len: float, cells: 
     return torch.as_tensor(src), torch.as_tensor(dst)
 
 
+def shared_scale(height_ratio: float, width_ratio: float) -> float:
+    """The plain-scaling factor that both axes of a change share (``AxisConfig.shared_scale``).
+
+    The larger ratio when both axes shrink, the smaller when both grow, 1 otherwise (one axis
+    kept, or one shrinking and one growing): what is left for retargeting is then one axis only,
+    by the ratio of the two, and always in the same direction as the change.
+
+    Example:
+        >>> shared_scale(0.75, 0.5), shared_scale(1.5, 2.0), shared_scale(1.0, 0.5), shared_scale(0.8, 1.2)
+        (0.75, 1.5, 1.0, 1.0)
+    """
+    if height_ratio <= 1 and width_ratio <= 1:
+        return max(height_ratio, width_ratio)
+    if height_ratio >= 1 and width_ratio >= 1:
+        return min(height_ratio, width_ratio)
+    return 1.0
+
+
 def solve_axis_mesh(
     image: Tensor,
     boxes: Tensor,
@@ -735,9 +762,11 @@ def solve_axis_mesh(
 
     Returns:
         ``(source, target, info)``: batch-1 meshes with ``cfg.cells`` cells along each changed
-        axis and ``cfg.lines`` across a kept one; the source mesh covers the kept window of the
-        input (the whole input unless margins were cropped). ``info`` holds ``crop``
-        (``(left, right, top, bottom)`` input pixels cut) and ``scales`` per axis.
+        axis and ``cfg.lines`` across a kept one (or one only scaled: ``cfg.shared_scale``); the
+        source mesh covers the kept window of the input (the whole input unless margins were
+        cropped). ``info`` holds ``crop`` (``(left, right, top, bottom)`` input pixels cut),
+        ``scales_x`` / ``scales_y`` (output length / input length of each kept cell of a
+        retargeted axis) and, for a two-axis change, ``shared_scale``.
 
     Example:
         >>> img = torch.rand(1, 3, 32, 48)
@@ -757,12 +786,18 @@ def solve_axis_mesh(
     axes = {}
     segments = None
     zoomed = None  # (kept axis, window start, window end) when zoom took effect
+    shared = shared_scale(h2 / h, w2 / w) if cfg.shared_scale else 1.0
     for axis, (n_in, n_out) in ((1, (w, w2)), (0, (h, h2))):
-        if n_in == n_out:
-            axes[axis] = (torch.linspace(0, n_in, cfg.lines + 1, dtype=torch.float64),) * 2
+        rel = (n_out / n_in) / shared  # the change left after plain scaling by the shared factor
+        # kept, or only scaled (what is left is under an output pixel: the sizes' rounding)
+        if n_in == n_out or (shared != 1.0 and abs(rel - 1.0) * n_out < 1.0):
+            axes[axis] = (
+                torch.linspace(0, n_in, cfg.lines + 1, dtype=torch.float64),
+                torch.linspace(0, n_out, cfg.lines + 1, dtype=torch.float64),
+            )
             continue
         acfg = cfg
-        if n_out > n_in and cfg.enlarge_face_margin > 0 and cfg.face_margin == 0:
+        if rel > 1 and cfg.enlarge_face_margin > 0 and cfg.face_margin == 0:
             acfg = dataclasses.replace(
                 cfg, face_margin=cfg.enlarge_face_margin, face_margin_weight=cfg.box_weight
             )
@@ -787,13 +822,15 @@ def solve_axis_mesh(
             info["zoom"] = cfg.cells / (cfg.cells - za - zb)
             ca = cb = 0
         else:
-            scales, (ca, cb), _ = axis_scales(res, n_out / n_in, cfg, smooth)
+            scales, (ca, cb), _ = axis_scales(res, rel, cfg, smooth)
         cell = n_in / cfg.cells
         start, end = ca * cell, n_in - cb * cell
         # the kept cells were solved in units of an input cell; rescale to the kept window
         axes[axis] = _lines(start, end, scales, n_out, cfg.cells)
         crop[2 * (1 - axis)], crop[2 * (1 - axis) + 1] = start, n_in - end
-        info[f"scales_{'x' if axis == 1 else 'y'}"] = scales.tolist()
+        info[f"scales_{'x' if axis == 1 else 'y'}"] = (scales * shared).tolist()
+    if shared != 1.0:
+        info["shared_scale"] = shared
     if zoomed is not None:
         kept, start, end = zoomed
         n_kept = (h, w)[kept]
