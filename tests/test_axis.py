@@ -434,6 +434,18 @@ class TestRetargetAxis:
         assert bool(torch.isfinite(res.tensor).all())
         assert not bool(res.target_mesh.folded().any())
 
+    @pytest.mark.parametrize("size", [(30, 45), (90, 135)])
+    def test_aspect_keeping_resize_is_plain_scaling(self, size: tuple[int, int]) -> None:
+        """A resize that keeps the aspect (both axes by one factor) crops nothing and maps the
+        input uniformly (AxisConfig.shared_scale); without shared_scale both axes were retargeted."""
+        t = _scene(60, 90)
+        res = objectir.Retargeter()(t, size)
+        assert res.info["axis"][0]["crop"] == [0.0] * 4 and res.tensor.shape[-2:] == size
+        f = size[0] / 60
+        assert torch.allclose(res.target_mesh.vertices, res.source_mesh.vertices * f, atol=1e-4)
+        old = objectir.Retargeter(axis=AxisConfig(shared_scale=False))(t, size)
+        assert not torch.allclose(old.target_mesh.vertices, old.source_mesh.vertices * f, atol=1e-2)
+
     def test_given_boxes_are_protected(self) -> None:
         """With boxes the default keeps the boxed object wider than plain scaling would."""
         img = (_scene()[0].permute(1, 2, 0).numpy() * 255).astype(np.uint8)
