@@ -456,6 +456,9 @@ class TestSplit:
                 if x["file"] == line["file"]:
                     x["choice"] = "A" if line["A"] == "crop" else "B"
             path.write_text("".join(json.dumps(x) + "\n" for x in lines))
+        stray = study / "rater_1" / "part_old"  # not a part of the study's: ignored, kept
+        stray.mkdir()
+        (stray / "answers.jsonl").write_text("not json\n")
         scores = score_study(study)
         assert scores["study"]["judgements"] == 12 and scores["missing"]["unanswered_total"] == 0
         assert all(c["preference"] == 0.0 for c in scores["comparisons"])  # crop always chosen
@@ -470,6 +473,7 @@ class TestSplit:
         with pytest.raises(FileExistsError, match="already split"):
             split_study(study, 3)
         split_study(study, 3, force=True)  # the parts' answers are gone
+        assert (stray / "answers.jsonl").read_text() == "not json\n"
         (study / f"rater_{first['rater']}" / "answers.jsonl").unlink()
         (study / "rater_2" / "part_3" / "answers.jsonl").unlink()
         scores = score_study(study, force=True)

@@ -681,6 +681,13 @@ def _install(tmp: Path, out: Path) -> None:
         shutil.rmtree(old, ignore_errors=True)
 
 
+def _part_folders(rater: Path) -> list[Path]:
+    """The ``part_J`` folders :func:`split_study` wrote in a rater's folder, by ``J`` (other
+    folders, ``part_old`` say, are not the study's and are left alone)."""
+    found = [d for d in rater.glob("part_*") if d.is_dir() and d.name[5:].isdigit()]
+    return sorted(found, key=lambda d: int(d.name[5:]))
+
+
 def split_study(study: str | os.PathLike[str], parts: int, *, force: bool = False) -> list[Path]:
     """Split each rater's sheets between ``parts`` reviewers: ``rater_K/part_J/`` folders.
 
@@ -722,7 +729,7 @@ def split_study(study: str | os.PathLike[str], parts: int, *, force: bool = Fals
     n = min((len(v) for v in by_rater.values()), default=0)
     if isinstance(parts, bool) or not isinstance(parts, int) or not 1 <= parts <= max(n, 1):
         raise ValueError(f"parts must be an int from 1 to the sheets per rater ({n}), got {parts!r}")
-    existing = sorted(str(p) for k in by_rater for p in (root / f"rater_{k}").glob("part_*"))
+    existing = [str(p) for k in sorted(by_rater) for p in _part_folders(root / f"rater_{k}")]
     if existing and not force:
         raise FileExistsError(
             f"{root} is already split ({existing[0]} ...); pass --force to split it again "
@@ -732,7 +739,7 @@ def split_study(study: str | os.PathLike[str], parts: int, *, force: bool = Fals
     folders = []
     for k in sorted(by_rater):
         rater = root / f"rater_{k}"
-        for old in rater.glob("part_*"):
+        for old in _part_folders(rater):
             shutil.rmtree(old)
         files = sorted(by_rater[k])
         sizes = [len(files) // parts + (j < len(files) % parts) for j in range(parts)]  # first ones larger
@@ -1036,13 +1043,10 @@ def _collect(
     for k in sorted(by_rater):
         name, sheets = f"rater_{k}", by_rater[k]
         path = root / name / "answers.jsonl"
-        part_files = sorted(
-            (root / name).glob("part_*/answers.jsonl"), key=lambda p: int(p.parent.name[5:] or 0)
-        )
+        parts = _part_folders(root / name)
+        part_files = [d / "answers.jsonl" for d in parts if (d / "answers.jsonl").is_file()]
         missing_files += [
-            f"{name}/{d.name}/answers.jsonl"
-            for d in sorted((root / name).glob("part_*"))
-            if d.is_dir() and not (d / "answers.jsonl").is_file()
+            f"{name}/{d.name}/answers.jsonl" for d in parts if not (d / "answers.jsonl").is_file()
         ]
         if not path.is_file() and not part_files:
             missing_files.append(f"{name}/answers.jsonl")
