@@ -332,7 +332,6 @@ class TestSolveAxisMesh:
         assert "scales_x" not in i5 and "scales_y" not in i5 and t5.size == (31, 63)
         assert torch.allclose(t5.vertices[..., 0], s5.vertices[..., 0] * 63 / 128)
 
-
     def test_mixed_zoom(self) -> None:
         """A change with one axis growing and the other shrinking: ``mixed_zoom=1`` scales rows
         uniformly by the growing ratio (nothing cropped or stretched unevenly) and only reduces
@@ -358,6 +357,7 @@ class TestSolveAxisMesh:
             AxisConfig(mixed_zoom=1.5)
         with pytest.raises(ValueError, match="mixed_zoom"):
             shared_scale(1.2, 0.8, mixed_zoom=-0.1)
+
     def test_deterministic(self) -> None:
         """The same input gives bit-identical meshes."""
         a = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))
