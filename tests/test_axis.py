@@ -332,32 +332,6 @@ class TestSolveAxisMesh:
         assert "scales_x" not in i5 and "scales_y" not in i5 and t5.size == (31, 63)
         assert torch.allclose(t5.vertices[..., 0], s5.vertices[..., 0] * 63 / 128)
 
-    def test_mixed_zoom(self) -> None:
-        """A change with one axis growing and the other shrinking: ``mixed_zoom=1`` scales rows
-        uniformly by the growing ratio (nothing cropped or stretched unevenly) and only reduces
-        the columns, by the ratio of the two; ``0.5`` scales by the square root and retargets
-        both axes by the rest; out-of-range values name the field."""
-        from objectir.axis import shared_scale
-
-        img = _banner()  # (64, 128)
-        src, tgt, info = solve_axis_mesh(img, torch.zeros(0, 4), (80, 96), AxisConfig(mixed_zoom=1.0))
-        ys, yt = src.vertices[0, :, 0, 1], tgt.vertices[0, :, 0, 1]
-        assert info["shared_scale"] == 1.25 and "scales_y" not in info and info["crop"][2:] == [0.0, 0.0]
-        assert torch.allclose(yt, ys * 1.25) and float(ys[-1]) == 64.0
-        assert tgt.size == (80, 96) and not bool(tgt.folded().any())
-        kept = 128 - info["crop"][0] - info["crop"][1]  # true scales of the kept columns, output / input
-        assert sum(info["scales_x"]) * kept / len(info["scales_x"]) == pytest.approx(96.0, rel=1e-6)
-        _, t2, i2 = solve_axis_mesh(img, torch.zeros(0, 4), (80, 96), AxisConfig(mixed_zoom=0.5))
-        assert i2["shared_scale"] == pytest.approx(1.25**0.5) and "scales_x" in i2 and "scales_y" in i2
-        assert t2.size == (80, 96) and not bool(t2.folded().any())
-        _, _, i3 = solve_axis_mesh(img, torch.zeros(0, 4), (48, 160), AxisConfig(mixed_zoom=1.0))
-        assert i3["shared_scale"] == 1.25 and "scales_x" not in i3 and "scales_y" in i3  # rows reduced
-        assert shared_scale(0.75, 0.5, mixed_zoom=1.0) == 0.75  # same-direction changes: unchanged
-        with pytest.raises(ValueError, match="mixed_zoom"):
-            AxisConfig(mixed_zoom=1.5)
-        with pytest.raises(ValueError, match="mixed_zoom"):
-            shared_scale(1.2, 0.8, mixed_zoom=-0.1)
-
     def test_deterministic(self) -> None:
         """The same input gives bit-identical meshes."""
         a = solve_axis_mesh(_scene(), torch.zeros(0, 4), (60, 40))

@@ -145,11 +145,6 @@ class AxisConfig:
             ratio of the two (``(0.75, 0.5)``: scaled to 0.75, then the width retargeted by
             2/3). ``False``: each axis is retargeted by its own ratio (the default until
             2026-12-15; it squeezed and cropped rows where plain scaling would do).
-        mixed_zoom: a change with one axis growing and the other shrinking (a landscape photo
-            made a portrait) takes ``g ** mixed_zoom`` of the growing axis's ratio ``g`` as plain
-            scaling of the whole image first (:func:`shared_scale`): 0 retargets each axis by its
-            own ratio; 1 scales the image by ``g`` and only reduces the other axis, by the ratio
-            of the two; in between both axes are retargeted, by less. Needs ``shared_scale``.
 
     :data:`BANDED` is the banded variant that was rated blind (``docs/benchmarks.md``).
     """
@@ -187,13 +182,11 @@ class AxisConfig:
     zoom: float = 1.0
     zoom_cost: float = 1.0
     shared_scale: bool = True
-    mixed_zoom: float = 0.0
 
     def __post_init__(self) -> None:
         # name -> (test of a number, what it must be, whether None means "as the default")
         checks: dict[str, tuple[Callable[[float], bool], str, bool]] = {
             "zoom": (lambda x: x >= 1, "a scale >= 1 (1: off)", False),
-            "mixed_zoom": (lambda x: 0 <= x <= 1, "a fraction in [0, 1] (0: off)", False),
             "zoom_cost": (lambda x: x >= 0, "a weight >= 0", False),
             "face_crop": (lambda x: 0 <= x < 1, "a fraction in [0, 1) of the axis (0: as crop)", False),
             "enlarge_face_margin": (lambda x: x >= 0, "a fraction >= 0 of a face's width (0: off)", False),
@@ -728,29 +721,22 @@ def _lines(start: float, end: float, scales: np.ndarray, out_len: float, cells: 
     return torch.as_tensor(src), torch.as_tensor(dst)
 
 
-def shared_scale(height_ratio: float, width_ratio: float, mixed_zoom: float = 0.0) -> float:
+def shared_scale(height_ratio: float, width_ratio: float) -> float:
     """The plain-scaling factor that both axes of a change share (``AxisConfig.shared_scale``).
 
-    The larger ratio when both axes shrink, the smaller when both grow: what is left for
-    retargeting is then one axis only, by the ratio of the two, and always in the same direction
-    as the change. With one axis kept, 1. With one axis growing (ratio ``g``) and the other
-    shrinking, ``g ** mixed_zoom`` (``AxisConfig.mixed_zoom``): 1 by default (both axes are
-    retargeted), ``g`` at ``mixed_zoom=1`` (the growing axis is plainly scaled and only the other
-    one is reduced).
+    The larger ratio when both axes shrink, the smaller when both grow, 1 otherwise (one axis
+    kept, or one shrinking and one growing): what is left for retargeting is then one axis only,
+    by the ratio of the two, and always in the same direction as the change.
 
     Example:
         >>> shared_scale(0.75, 0.5), shared_scale(1.5, 2.0), shared_scale(1.0, 0.5), shared_scale(0.8, 1.2)
         (0.75, 1.5, 1.0, 1.0)
-        >>> shared_scale(0.8, 1.25, mixed_zoom=1.0), shared_scale(1.44, 0.5, mixed_zoom=0.5)
-        (1.25, 1.2)
     """
-    if not 0.0 <= mixed_zoom <= 1.0:
-        raise ValueError(f"mixed_zoom must be a fraction in [0, 1] (0: off), got {mixed_zoom!r}")
     if height_ratio <= 1 and width_ratio <= 1:
         return max(height_ratio, width_ratio)
     if height_ratio >= 1 and width_ratio >= 1:
         return min(height_ratio, width_ratio)
-    return max(height_ratio, width_ratio) ** mixed_zoom
+    return 1.0
 
 
 def solve_axis_mesh(
@@ -800,7 +786,7 @@ def solve_axis_mesh(
     axes = {}
     segments = None
     zoomed = None  # (kept axis, window start, window end) when zoom took effect
-    shared = shared_scale(h2 / h, w2 / w, cfg.mixed_zoom) if cfg.shared_scale else 1.0
+    shared = shared_scale(h2 / h, w2 / w) if cfg.shared_scale else 1.0
     for axis, (n_in, n_out) in ((1, (w, w2)), (0, (h, h2))):
         rel = (n_out / n_in) / shared  # the change left after plain scaling by the shared factor
         # kept, or only scaled (what is left is under an output pixel: the sizes' rounding)
