@@ -232,20 +232,23 @@ class TestAxisImportance:
             AxisConfig(face_margin_weight=-1.0)
 
     def test_enlarge_face_margin(self) -> None:
-        """Enlarging, the columns beside a face resist like an object (the default 0.3 of its
-        width each side), so they stretch less than without; reducing is unchanged."""
+        """Enlarging, the columns beside a face resist like an object (the default: its own
+        width each side, as far as the shoulders), so they stretch less than without, and the
+        plain columns beyond take the change; reducing is unchanged."""
         img = torch.full((1, 3, 60, 128), 0.5)
         box = torch.tensor([[48.0, 10.0, 80.0, 40.0]])
         off = AxisConfig(enlarge_face_margin=0.0)
-        assert AxisConfig().enlarge_face_margin == 0.3
+        assert AxisConfig().enlarge_face_margin == 1.0
 
         def widths(out: tuple[int, int], cfg: AxisConfig) -> np.ndarray:
             src, tgt, _ = solve_axis_mesh(img, box, out, cfg, labels=["face"])
             return np.diff(tgt.vertices[0, 0, :, 0].numpy()) / np.diff(src.vertices[0, 0, :, 0].numpy())
 
         on, no = widths((60, 192), AxisConfig()), widths((60, 192), off)
-        beside = [19, 20, 21, 22, 23, 40, 41, 42, 43, 44]  # cells within 0.3 x 32 px of the face
+        beside = [*range(8, 24), *range(40, 56)]  # the cells within 1 x 32 px of the face
         assert (on[beside] < no[beside]).all() and on[beside].mean() < no[beside].mean() - 0.03
+        plain = [*range(8), *range(56, 64)]  # beyond the band: they take the rest
+        assert on[plain].mean() > no[plain].mean() + 0.1
         assert np.abs(on[24:40] - 1).max() < 0.2  # the face itself stays near its width
         assert np.allclose(widths((60, 64), AxisConfig()), widths((60, 64), off))
         with pytest.raises(ValueError, match="enlarge_face_margin"):

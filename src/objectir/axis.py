@@ -118,8 +118,9 @@ class AxisConfig:
             object, and the face stays the most protected).
         enlarge_face_margin: when enlarging (and ``face_margin`` is 0), a band of this fraction
             of a face's width on each side of it resists like an object box (``box_weight``):
-            the ears and hair beside a protected face are not stretched to ``max_scale``, and the
-            face stays the most protected. 0 turns it off.
+            the ears, hair and shoulders beside a protected face are not stretched to
+            ``max_scale``, and the face stays the most protected. 0 turns it off (1 since
+            2026-12-15, 0.3 before: ``docs/benchmarks.md``).
         stretch_bound_by_resistance: when enlarging, each cell's bound falls from ``max_scale``
             (a plain cell) to the ratio itself (the busiest), by its resistance before
             ``contrast``: textured cells (sand, foliage, a trunk) are not smeared to the bound.
@@ -175,7 +176,7 @@ class AxisConfig:
     crop_edge: float = 0.0
     face_margin: float = 0.0
     face_margin_weight: float | None = None
-    enlarge_face_margin: float = 0.3
+    enlarge_face_margin: float = 1.0
     stretch_bound_by_resistance: bool = False
     crop_contrast: float | None = None
     face_crop: float = 0.0
