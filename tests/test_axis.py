@@ -213,8 +213,9 @@ class TestAxisImportance:
             crop = solve_axis_mesh(img, box, out, c, labels=labels)[2]["crop"]
             return float(crop[0] + crop[1])
 
-        assert cut(["face"], AxisConfig()) <= 0.35 * 128 + 1e-6
-        assert 0.35 * 128 + 1 < cut(["face"], cfg) <= 0.5 * 128 + 1e-6
+        assert AxisConfig().crop == 0.2
+        assert cut(["face"], AxisConfig()) <= 0.2 * 128 + 1e-6
+        assert 0.2 * 128 + 1 < cut(["face"], cfg) <= 0.5 * 128 + 1e-6
         assert cut(["object"], cfg) == cut(["object"], AxisConfig())
         with pytest.raises(ValueError, match="face_crop"):
             AxisConfig(face_crop=1.0)

@@ -124,20 +124,23 @@ class TestRetarget:
         bi = torch.tensor(boxes, dtype=torch.float32)
         bo = map_boxes(bi, res.source_mesh.to(torch.float32), res.target_mesh.to(torch.float32))
         err = distortion_error(bi, bo)
-        # the discs cover 47% of the width: at 0.5x the background can give at most its crop and a
-        # squeeze to AxisConfig.min_scale (0.3), so the discs take the rest (about 8%)
-        assert err < 0.25 * abs(1 - ratio)
+        # the discs cover 47% of the width: at 0.5x the background (53%) can give at most its crop
+        # (AxisConfig.crop, 20%) and a squeeze of the rest to AxisConfig.min_scale (0.3), so the
+        # discs fit 40% of the input width, 0.85 of theirs; plain scaling's error is 0.5
+        assert err < 0.35 * abs(1 - ratio)
         s = math.sqrt(res.size[0] * res.size[1] / (img.shape[0] * img.shape[1]))
         assert scale_retention(bi, bo, s) > 0.6
 
     def test_disc_stays_round_in_pixels(self) -> None:
-        """Measured on the output pixels, the red disc is still about as wide as it is tall."""
+        """Measured on the output pixels, the red disc is still about as wide as it is tall: within
+        20% (the crop takes at most 20% of the width, so the discs give up about 15%; plain
+        scaling halves them)."""
         img, boxes = _scene()
         out = retarget(img, 0.5, boxes=boxes)
         red = (out[..., 0] > 180) & (out[..., 1] < 100)
         ys, xs = np.nonzero(red[:, : out.shape[1] // 2])
         w, h = xs.max() - xs.min() + 1, ys.max() - ys.min() + 1
-        assert abs(w / h - 1) < 0.15
+        assert abs(w / h - 1) < 0.2
 
     def test_result_fields(self) -> None:
         """return_result gives meshes in input/output pixels, the boxes and their mapped places."""

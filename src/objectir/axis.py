@@ -74,7 +74,8 @@ class AxisConfig:
             their width so that subjects keep theirs; with 2.5, the default before 2026-12-15,
             subjects widened more, and blind raters preferred 4 in 0.60 of their judgements).
         crop: largest fraction of the axis that may be cropped (both ends together) when
-            reducing; 0 disables the crop operator.
+            reducing; 0 disables the crop operator (0.2 since 2026-12-15, 0.35 before:
+            ``docs/benchmarks.md``).
         crop_cost: cost of cropping a cell, relative to squeezing it to nothing (1, the
             default: a margin is cut when that costs less than squeezing what lies between;
             2 crops only margins much plainer).
@@ -159,7 +160,7 @@ class AxisConfig:
     smooth: float = 2.0
     min_scale: float = 0.3
     max_scale: float = 4.0
-    crop: float = 0.35
+    crop: float = 0.2
     crop_cost: float = 1.0
     saliency: float = 5.0
     contrast: float = 4.0
