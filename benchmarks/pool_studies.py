@@ -9,16 +9,16 @@ The held-out figures of ``docs/benchmarks.md`` ("Pooled over the held-out sets")
 
     python benchmarks/pool_studies.py --second lqr --ratio 0.5 study_v3_unseen5 study_v3_unseen5_b \\
         study_v3_unseen6 study_v4_unseen7 study_v8_unseen8 study_v9_unseen9 \\
-        study_v10_unseen10 study_v11_unseen11
+        study_v10_unseen10 study_v11_unseen11 study_v12_unseen12
     python benchmarks/pool_studies.py --second lqr --ratio 1.5 study_v3_unseen5 study_v3_unseen5_b \\
         study_v3_unseen6 study_v7_unseen7_1.5x study_v8_unseen8 study_v9_unseen9 \\
-        study_v10_unseen10 study_v11_unseen11
+        study_v10_unseen10 study_v11_unseen11 study_v12_unseen12
     python benchmarks/pool_studies.py --second scale --ratio 0.5 study_v3_scale_unseen5 \\
         study_v3_unseen6 study_v4_unseen7 study_v8_unseen8 study_v9_unseen9 \\
-        study_v10_unseen10 study_v11_unseen11
+        study_v10_unseen10 study_v11_unseen11 study_v12_unseen12
     python benchmarks/pool_studies.py --second scale --ratio 1.5 study_v3_scale_unseen5 \\
         study_v3_unseen6 study_v7_unseen7_1.5x study_v8_unseen8 study_v9_unseen9 \\
-        study_v10_unseen10 study_v11_unseen11
+        study_v10_unseen10 study_v11_unseen11 study_v12_unseen12
 """
 
 from __future__ import annotations
